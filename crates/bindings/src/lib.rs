@@ -1,0 +1,16 @@
+//! `rusttraj._core`: the compiled part of the Python package. Thin by design: it converts
+//! arrays, maps Rust errors to Python exceptions and releases the GIL in long calls; all
+//! numerics live in the Rust crates.
+
+use pyo3::prelude::*;
+
+mod model;
+
+/// The compiled core of rusttraj.
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<model::Model>()?;
+    m.add("MODEL_NAMES", model::MODEL_NAMES.to_vec())?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

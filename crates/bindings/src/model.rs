@@ -1,0 +1,253 @@
+//! `_core.Model`: a robot model by name, with batched `f`, Jacobians and Hessians.
+
+use numpy::ndarray::{Array2, Array3};
+use numpy::{IntoPyArray, PyArray2, PyArray3, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use rusttraj_dynamics::{Ballbot, Dynamics, Quadrotor};
+use std::collections::HashMap;
+use std::sync::Arc;
+
+/// The model names `_core.Model` accepts.
+pub const MODEL_NAMES: &[&str] = &["ballbot", "quadrotor"];
+
+/// Builds a model by name with parameter overrides.
+fn build_model(name: &str, params: &HashMap<String, f64>) -> PyResult<Model> {
+    let overrides: Vec<(&str, f64)> = params.iter().map(|(k, v)| (k.as_str(), *v)).collect();
+    let err = |e: rusttraj_dynamics::ParamError| PyValueError::new_err(e.to_string());
+    match name {
+        "ballbot" => {
+            let b = Ballbot::with_overrides(&overrides).map_err(err)?;
+            Ok(Model {
+                inner: Arc::new(b.clone()),
+                ballbot: Some(b),
+            })
+        }
+        "quadrotor" => Ok(Model {
+            inner: Arc::new(Quadrotor::with_overrides(&overrides).map_err(err)?),
+            ballbot: None,
+        }),
+        other => Err(PyValueError::new_err(format!(
+            "model: unknown model '{other}'; allowed: {}",
+            MODEL_NAMES.join(", ")
+        ))),
+    }
+}
+
+/// A robot model (Rust). Python wraps it in `rusttraj.Ballbot` / `rusttraj.Quadrotor`.
+#[pyclass(module = "rusttraj._core", frozen)]
+pub struct Model {
+    pub(crate) inner: Arc<dyn Dynamics>,
+    /// The concrete ballbot, for its mechanics helpers (mass matrix, energy, ...).
+    ballbot: Option<Ballbot>,
+}
+
+/// Checks a `(K, n)` batch and returns `K`.
+fn batch_rows(name: &str, a: &PyReadonlyArray2<f64>, n: usize) -> PyResult<usize> {
+    let shape = a.shape();
+    if shape[1] != n {
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected shape (K, {n}), got ({}, {})",
+            shape[0], shape[1]
+        )));
+    }
+    Ok(shape[0])
+}
+
+fn same_rows(name: &str, k: usize, other: usize) -> PyResult<()> {
+    if k != other {
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected {k} rows (one per state row), got {other}"
+        )));
+    }
+    Ok(())
+}
+
+impl Model {
+    fn ballbot_state(&self, x: &[f64]) -> PyResult<&Ballbot> {
+        let b = self.ballbot.as_ref().ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "model: only the ballbot has this; this is the {}",
+                self.inner.name()
+            ))
+        })?;
+        if x.len() != 10 {
+            return Err(PyValueError::new_err(format!(
+                "x: expected shape (10,), got ({},)",
+                x.len()
+            )));
+        }
+        Ok(b)
+    }
+}
+
+#[pymethods]
+impl Model {
+    #[new]
+    #[pyo3(signature = (name, params = None))]
+    fn new(name: &str, params: Option<HashMap<String, f64>>) -> PyResult<Self> {
+        build_model(name, &params.unwrap_or_default())
+    }
+
+    /// The model's name.
+    #[getter]
+    fn name(&self) -> &'static str {
+        self.inner.name()
+    }
+
+    /// Number of states.
+    #[getter]
+    fn nx(&self) -> usize {
+        self.inner.nx()
+    }
+
+    /// Number of inputs.
+    #[getter]
+    fn nu(&self) -> usize {
+        self.inner.nu()
+    }
+
+    /// State names, in order.
+    #[getter]
+    fn state_names(&self) -> Vec<&'static str> {
+        self.inner.state_names().to_vec()
+    }
+
+    /// Input names, in order.
+    #[getter]
+    fn input_names(&self) -> Vec<&'static str> {
+        self.inner.input_names().to_vec()
+    }
+
+    /// The physical parameters as `{name: value}`.
+    fn parameters(&self) -> Vec<(&'static str, f64)> {
+        self.inner.parameters()
+    }
+
+    /// Linear map from the state to the planar position: `[(index, scale), (index, scale)]`.
+    fn planar_position(&self) -> Vec<(usize, f64)> {
+        self.inner.planar_position().to_vec()
+    }
+
+    /// Ballbot only: the 5x5 mass matrix `M(q)`, `q = (phi_r, phi_p, phi_y, th_x, th_y)`.
+    fn mass_matrix(&self, x: Vec<f64>) -> PyResult<[[f64; 5]; 5]> {
+        Ok(self.ballbot_state(&x)?.mass_matrix(&x))
+    }
+
+    /// Ballbot only: the 5x3 input matrix `S(q)` (generalised forces `Q = S u`).
+    fn input_matrix(&self, x: Vec<f64>) -> PyResult<[[f64; 3]; 5]> {
+        Ok(self.ballbot_state(&x)?.input_matrix(&x))
+    }
+
+    /// Ballbot only: total energy `T + V`.
+    fn energy(&self, x: Vec<f64>) -> PyResult<f64> {
+        Ok(self.ballbot_state(&x)?.energy(&x))
+    }
+
+    /// Ballbot only: mechanical power of the motors, `u . (S^T qd)`.
+    fn motor_power(&self, x: Vec<f64>, u: Vec<f64>) -> PyResult<f64> {
+        let b = self.ballbot_state(&x)?;
+        if u.len() != 3 {
+            return Err(PyValueError::new_err(format!(
+                "u: expected shape (3,), got ({},)",
+                u.len()
+            )));
+        }
+        Ok(b.motor_power(&x, &u))
+    }
+
+    /// `f` for a batch: `x (K, nx)`, `u (K, nu)` -> `(K, nx)`.
+    fn f<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray2<'py, f64>,
+        u: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let m = &self.inner;
+        let (nx, nu) = (m.nx(), m.nu());
+        let k = batch_rows("x", &x, nx)?;
+        same_rows("u", k, batch_rows("u", &u, nu)?)?;
+        let (xs, us) = (x.as_array(), u.as_array());
+        let mut out = Array2::<f64>::zeros((k, nx));
+        let mut xi = vec![0.0; nx];
+        let mut ui = vec![0.0; nu];
+        for (r, mut row) in out.rows_mut().into_iter().enumerate() {
+            xi.iter_mut().zip(xs.row(r)).for_each(|(a, b)| *a = *b);
+            ui.iter_mut().zip(us.row(r)).for_each(|(a, b)| *a = *b);
+            m.f(
+                &xi,
+                &ui,
+                row.as_slice_mut().expect("owned rows are contiguous"),
+            );
+        }
+        Ok(out.into_pyarray(py))
+    }
+
+    /// Jacobians for a batch: `(A (K, nx, nx), B (K, nx, nu))`.
+    #[allow(clippy::type_complexity)]
+    fn jacobians<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray2<'py, f64>,
+        u: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<(Bound<'py, PyArray3<f64>>, Bound<'py, PyArray3<f64>>)> {
+        let m = &self.inner;
+        let (nx, nu, nz) = (m.nx(), m.nu(), m.nz());
+        let k = batch_rows("x", &x, nx)?;
+        same_rows("u", k, batch_rows("u", &u, nu)?)?;
+        let (xs, us) = (x.as_array(), u.as_array());
+        let mut a = Array3::<f64>::zeros((k, nx, nx));
+        let mut b = Array3::<f64>::zeros((k, nx, nu));
+        let mut xi = vec![0.0; nx];
+        let mut ui = vec![0.0; nu];
+        let mut f = vec![0.0; nx];
+        let mut jac = vec![0.0; nx * nz];
+        for r in 0..k {
+            xi.iter_mut().zip(xs.row(r)).for_each(|(d, s)| *d = *s);
+            ui.iter_mut().zip(us.row(r)).for_each(|(d, s)| *d = *s);
+            m.jacobian(&xi, &ui, &mut f, &mut jac);
+            for i in 0..nx {
+                for j in 0..nx {
+                    a[[r, i, j]] = jac[i * nz + j];
+                }
+                for j in 0..nu {
+                    b[[r, i, j]] = jac[i * nz + nx + j];
+                }
+            }
+        }
+        Ok((a.into_pyarray(py), b.into_pyarray(py)))
+    }
+
+    /// Hessians of `lam . f` in `(x, u)` for a batch: `(K, nz, nz)`.
+    fn hessian<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray2<'py, f64>,
+        u: PyReadonlyArray2<'py, f64>,
+        lam: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let m = &self.inner;
+        let (nx, nu, nz) = (m.nx(), m.nu(), m.nz());
+        let k = batch_rows("x", &x, nx)?;
+        same_rows("u", k, batch_rows("u", &u, nu)?)?;
+        same_rows("lam", k, batch_rows("lam", &lam, nx)?)?;
+        let (xs, us, ls) = (x.as_array(), u.as_array(), lam.as_array());
+        let mut out = Array3::<f64>::zeros((k, nz, nz));
+        let mut xi = vec![0.0; nx];
+        let mut ui = vec![0.0; nu];
+        let mut li = vec![0.0; nx];
+        let mut h = vec![0.0; nz * nz];
+        for r in 0..k {
+            xi.iter_mut().zip(xs.row(r)).for_each(|(d, s)| *d = *s);
+            ui.iter_mut().zip(us.row(r)).for_each(|(d, s)| *d = *s);
+            li.iter_mut().zip(ls.row(r)).for_each(|(d, s)| *d = *s);
+            m.hessian(&xi, &ui, &li, &mut h);
+            for i in 0..nz {
+                for j in 0..nz {
+                    out[[r, i, j]] = h[i * nz + j];
+                }
+            }
+        }
+        Ok(out.into_pyarray(py))
+    }
+}

@@ -1,0 +1,337 @@
+//! The ballbot (Rezero) of `shared/docs/ballbot.md`: a torso balancing on a ball driven
+//! by three omniwheels. 10 states, 3 wheel torques.
+
+// Small fixed-size matrix algebra reads best with explicit indices.
+#![allow(clippy::needless_range_loop)]
+
+use crate::params::{define_parameters, ParamError, Parameters};
+use num_dual::DualNum;
+
+define_parameters! {
+    /// Physical parameters of the ballbot (ballbot.md section 2). Provenance: masses, ball
+    /// inertia, torso inertias and CoM height from OCS2's `ocs2_ballbot` description; wheel
+    /// and ball radius from its parameter header; the 3 mm horizontal CoM offsets are
+    /// neglected.
+    BallbotParams {
+        /// Ball mass [kg].
+        m_b = 2.65,
+        /// Ball radius [m].
+        r_b = 0.125,
+        /// Ball moment of inertia about its centre [kg m^2].
+        I_b = 0.0166,
+        /// Torso mass [kg].
+        m_t = 18.66,
+        /// Ball centre to torso centre of mass, along body z [m].
+        l = 0.1956,
+        /// Torso inertia about its own CoM, body x [kg m^2].
+        I_xx = 1.80,
+        /// Torso inertia about its own CoM, body y [kg m^2].
+        I_yy = 1.8037,
+        /// Torso inertia about its own CoM, body z [kg m^2].
+        I_zz = 0.166703,
+        /// Omniwheel radius [m].
+        r_w = 0.064,
+        /// Gravity [m/s^2].
+        g = 9.81,
+    }
+}
+
+/// State names, in order (ballbot.md section 1).
+pub const BALLBOT_STATES: &[&str] = &[
+    "phi_r", "dphi_r", "phi_p", "dphi_p", "phi_y", "dphi_y", "th_x", "dth_x", "th_y", "dth_y",
+];
+/// Input names, in order.
+pub const BALLBOT_INPUTS: &[&str] = &["tau1", "tau2", "tau3"];
+
+/// The ballbot model. Construct with [`Ballbot::default`] or [`Ballbot::new`].
+#[derive(Debug, Clone)]
+pub struct Ballbot {
+    /// The physical parameters.
+    pub params: BallbotParams,
+    derived: Derived,
+}
+
+/// Constants derived from the parameters (ballbot.md section 2, "Derived constants").
+#[derive(Debug, Clone, Copy)]
+struct Derived {
+    j: [f64; 3],
+    c: f64,
+    mu: f64,
+    gam: f64,
+    k_w: f64,
+}
+
+impl Derived {
+    fn new(p: &BallbotParams) -> Self {
+        let ml2 = p.m_t * p.l * p.l;
+        Derived {
+            j: [p.I_xx + ml2, p.I_yy + ml2, p.I_zz],
+            c: (p.m_b + p.m_t) * p.r_b * p.r_b + p.I_b,
+            mu: p.m_t * p.r_b * p.l,
+            gam: p.m_t * p.g * p.l,
+            k_w: p.r_b / p.r_w,
+        }
+    }
+}
+
+impl Default for Ballbot {
+    fn default() -> Self {
+        Self::new(BallbotParams::default())
+    }
+}
+
+/// Rotation, attitude-rate map and their products at one configuration, generic over the
+/// scalar type (ballbot.md sections 3-4).
+struct Terms<D> {
+    r: [[D; 3]; 3],
+    e: [[D; 3]; 3],
+    w: [D; 3],
+    a: [D; 3],
+    /// `E^T J E`.
+    m_eta: [[D; 3]; 3],
+    /// `G` (2 x 3).
+    g: [[D; 3]; 2],
+    sr: D,
+    cr: D,
+    sp: D,
+    cp: D,
+}
+
+impl Ballbot {
+    /// A ballbot with the given parameters.
+    pub fn new(params: BallbotParams) -> Self {
+        Ballbot {
+            derived: Derived::new(&params),
+            params,
+        }
+    }
+
+    /// A ballbot with the default parameters except the named overrides.
+    pub fn with_overrides(overrides: &[(&str, f64)]) -> Result<Self, ParamError> {
+        Ok(Self::new(BallbotParams::with_overrides(overrides)?))
+    }
+
+    fn position_map(&self) -> [(usize, f64); 2] {
+        [(6, self.params.r_b), (8, self.params.r_b)]
+    }
+
+    fn terms<D: DualNum<f64> + Copy>(&self, eta: [D; 3], deta: [D; 3]) -> Terms<D> {
+        let (sr, cr) = eta[0].sin_cos();
+        let (sp, cp) = eta[1].sin_cos();
+        let (sy, cy) = eta[2].sin_cos();
+        let r = [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ];
+        let zero = D::from(0.0);
+        let one = D::from(1.0);
+        let e = [[one, zero, -sp], [zero, cr, sr * cp], [zero, -sr, cr * cp]];
+        let [dr, dp, dy] = deta;
+        let w = [
+            dr - sp * dy,
+            cr * dp + sr * cp * dy,
+            -sr * dp + cr * cp * dy,
+        ];
+        let a = [
+            -cp * dp * dy,
+            -sr * dr * dp + (cr * cp * dr - sr * sp * dp) * dy,
+            -cr * dr * dp - (sr * cp * dr + cr * sp * dp) * dy,
+        ];
+        let jd = self.derived.j;
+        let mut m_eta = [[zero; 3]; 3];
+        for (i, row) in m_eta.iter_mut().enumerate() {
+            for (j, mij) in row.iter_mut().enumerate() {
+                *mij = e[0][i] * e[0][j] * jd[0]
+                    + e[1][i] * e[1][j] * jd[1]
+                    + e[2][i] * e[2][j] * jd[2];
+            }
+        }
+        let mut g = [[zero; 3]; 2];
+        for (i, row) in g.iter_mut().enumerate() {
+            for (j, gij) in row.iter_mut().enumerate() {
+                *gij = r[i][0] * e[1][j] - r[i][1] * e[0][j];
+            }
+        }
+        Terms {
+            r,
+            e,
+            w,
+            a,
+            m_eta,
+            g,
+            sr,
+            cr,
+            sp,
+            cp,
+        }
+    }
+
+    /// Generalised input forces `Q = S(q) u` (ballbot.md 4.2), ordered `(eta, th)`.
+    fn input_forces<D: DualNum<f64> + Copy>(&self, t: &Terms<D>, u: &[D]) -> [D; 5] {
+        let s2 = std::f64::consts::FRAC_1_SQRT_2;
+        let h3 = 3f64.sqrt() / 2.0;
+        let k = self.derived.k_w * s2;
+        // tau_t = k_w A u, A = (1/sqrt2) [[1, -1/2, -1/2], [0, sqrt3/2, -sqrt3/2], [-1, -1, -1]]
+        let tau = [
+            (u[0] - (u[1] + u[2]) * 0.5) * k,
+            (u[1] - u[2]) * (h3 * k),
+            -(u[0] + u[1] + u[2]) * k,
+        ];
+        let mut q = [D::from(0.0); 5];
+        for (j, qj) in q.iter_mut().take(3).enumerate() {
+            *qj = t.e[0][j] * tau[0] + t.e[1][j] * tau[1] + t.e[2][j] * tau[2];
+        }
+        // tau_bW = -R tau_t; Q_th = (tau_bW[1], -tau_bW[0]).
+        let rt = |i: usize| t.r[i][0] * tau[0] + t.r[i][1] * tau[1] + t.r[i][2] * tau[2];
+        q[3] = -rt(1);
+        q[4] = rt(0);
+        q
+    }
+
+    /// The state derivative, generic over the scalar type (ballbot.md 4.3). The 5x5 solve
+    /// eliminates the ball block in closed form (Schur complement, then Cramer's rule).
+    pub fn eval<D: DualNum<f64> + Copy>(&self, x: &[D], u: &[D], out: &mut [D]) {
+        let eta = [x[0], x[2], x[4]];
+        let deta = [x[1], x[3], x[5]];
+        let t = self.terms(eta, deta);
+        let Derived { j, c, mu, gam, .. } = self.derived;
+        let (w, a) = (t.w, t.a);
+        // h_eta = E^T (J a + w x (J w))
+        let jw = [w[0] * j[0], w[1] * j[1], w[2] * j[2]];
+        let inner = [
+            a[0] * j[0] + (w[1] * jw[2] - w[2] * jw[1]),
+            a[1] * j[1] + (w[2] * jw[0] - w[0] * jw[2]),
+            a[2] * j[2] + (w[0] * jw[1] - w[1] * jw[0]),
+        ];
+        let v = [
+            a[1] + w[0] * w[2],
+            -a[0] + w[1] * w[2],
+            -(w[0] * w[0] + w[1] * w[1]),
+        ];
+        let q_in = self.input_forces(&t, u);
+        let mut b = [D::from(0.0); 5];
+        for jdx in 0..3 {
+            let h = t.e[0][jdx] * inner[0] + t.e[1][jdx] * inner[1] + t.e[2][jdx] * inner[2];
+            b[jdx] = q_in[jdx] - h;
+        }
+        for i in 0..2 {
+            let rv = t.r[i][0] * v[0] + t.r[i][1] * v[1] + t.r[i][2] * v[2];
+            b[3 + i] = q_in[3 + i] - rv * mu;
+        }
+        // - dV/dq
+        b[0] += t.cp * t.sr * gam;
+        b[1] += t.sp * t.cr * gam;
+
+        // Schur complement on the angle block.
+        let k = mu * mu / c;
+        let mut ms = t.m_eta;
+        let mut rhs = [b[0], b[1], b[2]];
+        for i in 0..3 {
+            for jj in 0..3 {
+                ms[i][jj] -= (t.g[0][i] * t.g[0][jj] + t.g[1][i] * t.g[1][jj]) * k;
+            }
+            rhs[i] -= (t.g[0][i] * b[3] + t.g[1][i] * b[4]) * (mu / c);
+        }
+        let etadd = solve_sym3(&ms, &rhs);
+        let thdd = [
+            (b[3] - (t.g[0][0] * etadd[0] + t.g[0][1] * etadd[1] + t.g[0][2] * etadd[2]) * mu) / c,
+            (b[4] - (t.g[1][0] * etadd[0] + t.g[1][1] * etadd[1] + t.g[1][2] * etadd[2]) * mu) / c,
+        ];
+        out[0] = x[1];
+        out[1] = etadd[0];
+        out[2] = x[3];
+        out[3] = etadd[1];
+        out[4] = x[5];
+        out[5] = etadd[2];
+        out[6] = x[7];
+        out[7] = thdd[0];
+        out[8] = x[9];
+        out[9] = thdd[1];
+    }
+
+    /// The 5x5 mass matrix `M(q)` in the order `q = (phi_r, phi_p, phi_y, th_x, th_y)`.
+    pub fn mass_matrix(&self, x: &[f64]) -> [[f64; 5]; 5] {
+        let t = self.terms([x[0], x[2], x[4]], [x[1], x[3], x[5]]);
+        let Derived { c, mu, .. } = self.derived;
+        let mut m = [[0.0; 5]; 5];
+        for i in 0..3 {
+            for j in 0..3 {
+                m[i][j] = t.m_eta[i][j];
+            }
+            for k in 0..2 {
+                m[i][3 + k] = mu * t.g[k][i];
+                m[3 + k][i] = mu * t.g[k][i];
+            }
+        }
+        m[3][3] = c;
+        m[4][4] = c;
+        m
+    }
+
+    /// The 5x3 input matrix `S(q)` with `Q = S(q) u` (generalised forces of the wheels).
+    pub fn input_matrix(&self, x: &[f64]) -> [[f64; 3]; 5] {
+        let t = self.terms([x[0], x[2], x[4]], [x[1], x[3], x[5]]);
+        let mut s = [[0.0; 3]; 5];
+        for col in 0..3 {
+            let mut u = [0.0; 3];
+            u[col] = 1.0;
+            let q = self.input_forces(&t, &u);
+            for row in 0..5 {
+                s[row][col] = q[row];
+            }
+        }
+        s
+    }
+
+    /// Total energy `T + V` with `V = gam cos(phi_p) cos(phi_r)` (no constant).
+    pub fn energy(&self, x: &[f64]) -> f64 {
+        let m = self.mass_matrix(x);
+        let qd = [x[1], x[3], x[5], x[7], x[9]];
+        let mut kinetic = 0.0;
+        for i in 0..5 {
+            for j in 0..5 {
+                kinetic += 0.5 * qd[i] * m[i][j] * qd[j];
+            }
+        }
+        kinetic + self.derived.gam * x[2].cos() * x[0].cos()
+    }
+
+    /// Mechanical power delivered by the motors, `u . (S(q)^T qd)`.
+    pub fn motor_power(&self, x: &[f64], u: &[f64]) -> f64 {
+        let s = self.input_matrix(x);
+        let qd = [x[1], x[3], x[5], x[7], x[9]];
+        (0..3)
+            .map(|col| u[col] * (0..5).map(|row| s[row][col] * qd[row]).sum::<f64>())
+            .sum()
+    }
+}
+
+/// Solves the symmetric 3x3 system `m y = rhs` by the adjugate (Cramer's rule).
+fn solve_sym3<D: DualNum<f64> + Copy>(m: &[[D; 3]; 3], rhs: &[D; 3]) -> [D; 3] {
+    let c00 = m[1][1] * m[2][2] - m[1][2] * m[1][2];
+    let c01 = m[0][2] * m[1][2] - m[0][1] * m[2][2];
+    let c02 = m[0][1] * m[1][2] - m[0][2] * m[1][1];
+    let c11 = m[0][0] * m[2][2] - m[0][2] * m[0][2];
+    let c12 = m[0][1] * m[0][2] - m[0][0] * m[1][2];
+    let c22 = m[0][0] * m[1][1] - m[0][1] * m[0][1];
+    let inv_det = (m[0][0] * c00 + m[0][1] * c01 + m[0][2] * c02).recip();
+    [
+        (c00 * rhs[0] + c01 * rhs[1] + c02 * rhs[2]) * inv_det,
+        (c01 * rhs[0] + c11 * rhs[1] + c12 * rhs[2]) * inv_det,
+        (c02 * rhs[0] + c12 * rhs[1] + c22 * rhs[2]) * inv_det,
+    ]
+}
+
+// f depends on every state but the ball angles (6, 8) and on all inputs; it is
+// nonlinear only in the torso angles and rates (0..6) and the inputs (10..13).
+crate::impl_dynamics_by_autodiff!(
+    Ballbot,
+    nx = 10,
+    nu = 3,
+    jac_active = [0, 1, 2, 3, 4, 5, 7, 9, 10, 11, 12](11),
+    hess_active = [0, 1, 2, 3, 4, 5, 10, 11, 12](9),
+    name = "ballbot",
+    states = BALLBOT_STATES,
+    inputs = BALLBOT_INPUTS
+);

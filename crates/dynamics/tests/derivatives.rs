@@ -1,0 +1,165 @@
+//! Exact Jacobians and Hessians against central finite differences at random points, and
+//! the declared sparsity patterns against the values.
+
+use rusttraj_dynamics::{Ballbot, Dynamics, Quadrotor};
+
+/// A small deterministic generator (no test dependency on a RNG crate).
+struct Lcg(u64);
+impl Lcg {
+    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
+    }
+    fn vec(&mut self, n: usize, scale: f64) -> Vec<f64> {
+        (0..n).map(|_| self.uniform(-scale, scale)).collect()
+    }
+}
+
+fn f_of(model: &dyn Dynamics, z: &[f64]) -> Vec<f64> {
+    let nx = model.nx();
+    let mut out = vec![0.0; nx];
+    model.f(&z[..nx], &z[nx..], &mut out);
+    out
+}
+
+fn check_jacobian(model: &dyn Dynamics, z: &[f64]) {
+    let (nx, nz) = (model.nx(), model.nz());
+    let mut f = vec![0.0; nx];
+    let mut jac = vec![0.0; nx * nz];
+    model.jacobian(&z[..nx], &z[nx..], &mut f, &mut jac);
+    let h = 1e-6;
+    for j in 0..nz {
+        let (mut zp, mut zm) = (z.to_vec(), z.to_vec());
+        zp[j] += h;
+        zm[j] -= h;
+        let (fp, fm) = (f_of(model, &zp), f_of(model, &zm));
+        for i in 0..nx {
+            let fd = (fp[i] - fm[i]) / (2.0 * h);
+            let exact = jac[i * nz + j];
+            assert!(
+                (fd - exact).abs() <= 1e-6 * exact.abs().max(1.0),
+                "{}: df{i}/dz{j}: exact {exact:e}, fd {fd:e}",
+                model.name()
+            );
+        }
+    }
+}
+
+fn check_hessian(model: &dyn Dynamics, z: &[f64], lam: &[f64]) {
+    let (nx, nz) = (model.nx(), model.nz());
+    let mut hess = vec![0.0; nz * nz];
+    model.hessian(&z[..nx], &z[nx..], lam, &mut hess);
+    // Differences of the exact gradient of lam . f.
+    let grad = |z: &[f64]| {
+        let mut f = vec![0.0; nx];
+        let mut jac = vec![0.0; nx * nz];
+        model.jacobian(&z[..nx], &z[nx..], &mut f, &mut jac);
+        (0..nz)
+            .map(|j| (0..nx).map(|i| lam[i] * jac[i * nz + j]).sum::<f64>())
+            .collect::<Vec<_>>()
+    };
+    let h = 1e-6;
+    for j in 0..nz {
+        let (mut zp, mut zm) = (z.to_vec(), z.to_vec());
+        zp[j] += h;
+        zm[j] -= h;
+        let (gp, gm) = (grad(&zp), grad(&zm));
+        for i in 0..nz {
+            let fd = (gp[i] - gm[i]) / (2.0 * h);
+            let exact = hess[i * nz + j];
+            assert!(
+                (fd - exact).abs() <= 1e-6 * exact.abs().max(1.0),
+                "{}: d2/dz{i}dz{j}: exact {exact:e}, fd {fd:e}",
+                model.name()
+            );
+            assert_eq!(
+                exact,
+                hess[j * nz + i],
+                "Hessian not symmetric at ({i}, {j})"
+            );
+        }
+    }
+}
+
+fn random_points(model: &dyn Dynamics, rng: &mut Lcg, count: usize) -> Vec<(Vec<f64>, Vec<f64>)> {
+    (0..count)
+        .map(|_| {
+            // |angles| <= 1.2 rad keeps away from the pitch singularity at pi/2.
+            let z = rng.vec(model.nz(), 1.2);
+            let lam = rng.vec(model.nx(), 2.0);
+            (z, lam)
+        })
+        .collect()
+}
+
+#[test]
+fn jacobians_and_hessians_match_finite_differences() {
+    let mut rng = Lcg(42);
+    let models: [Box<dyn Dynamics>; 2] =
+        [Box::new(Ballbot::default()), Box::new(Quadrotor::default())];
+    for model in &models {
+        for (z, lam) in random_points(model.as_ref(), &mut rng, 20) {
+            check_jacobian(model.as_ref(), &z);
+            check_hessian(model.as_ref(), &z, &lam);
+        }
+    }
+}
+
+#[test]
+fn patterns_cover_every_nonzero() {
+    let mut rng = Lcg(7);
+    let models: [Box<dyn Dynamics>; 2] =
+        [Box::new(Ballbot::default()), Box::new(Quadrotor::default())];
+    for model in &models {
+        let (nx, nz) = (model.nx(), model.nz());
+        let jp = model.jacobian_pattern();
+        let hp = model.hessian_pattern();
+        let mut f = vec![0.0; nx];
+        let mut jac = vec![0.0; nx * nz];
+        let mut hess = vec![0.0; nz * nz];
+        for (z, lam) in random_points(model.as_ref(), &mut rng, 50) {
+            model.jacobian(&z[..nx], &z[nx..], &mut f, &mut jac);
+            model.hessian(&z[..nx], &z[nx..], &lam, &mut hess);
+            assert!(
+                jac.iter().zip(&jp).all(|(v, p)| *p || *v == 0.0),
+                "{}: Jacobian pattern",
+                model.name()
+            );
+            assert!(
+                hess.iter().zip(&hp).all(|(v, p)| *p || *v == 0.0),
+                "{}: Hessian pattern",
+                model.name()
+            );
+        }
+        // the patterns are not trivially full: the ballbot's ball angles and the quadrotor's
+        // position do not enter f, and inputs enter it at most bilinearly.
+        let u0 = nx;
+        assert!(
+            !hp[u0 * nz + u0],
+            "{}: d2f/du0^2 is structurally zero",
+            model.name()
+        );
+    }
+}
+
+#[test]
+fn overrides_change_the_model_and_unknown_names_fail() {
+    let heavy = Ballbot::with_overrides(&[("m_t", 20.0), ("l", 0.21)]).unwrap();
+    let x = [0.1, -0.3, -0.2, 0.4, 0.7, 1.1, 2.0, 3.0, -1.0, -2.0];
+    let u = [0.5, -1.0, 2.0];
+    assert_ne!(
+        f_of(&heavy, &[x.as_slice(), &u].concat()),
+        f_of(&Ballbot::default(), &[x.as_slice(), &u].concat())
+    );
+    let err = Ballbot::with_overrides(&[("mass", 1.0)])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("'mass'") && err.contains("m_t"), "{err}");
+    let err = Quadrotor::with_overrides(&[("m", -1.0)])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("'m'") && err.contains("positive"), "{err}");
+}

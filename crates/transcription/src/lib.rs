@@ -1,0 +1,5 @@
+//! Direct transcription of optimal-control problems into sparse NLPs.
+
+pub mod nlp;
+
+pub use nlp::Nlp;

@@ -1,0 +1,129 @@
+"""Robot models: thin Python handles on the Rust models, with checked inputs."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from . import _core
+from ._validate import batch, vector
+
+
+class Model:
+    """A robot model `xdot = f(x, u)` with exact derivatives (evaluated in Rust).
+
+    Every method takes one point (`x` of shape `(nx,)`) or a batch (`(K, nx)`); batches are
+    looped over in Rust.
+    """
+
+    _name: str = ""
+
+    def __init__(self, params: dict[str, float] | None = None) -> None:
+        if params is not None and not isinstance(params, dict):
+            raise TypeError("params: expected a dict {name: value}")
+        clean: dict[str, float] = {}
+        for key, val in (params or {}).items():
+            if not isinstance(key, str):
+                raise TypeError(f"params: keys must be parameter names, got {key!r}")
+            if isinstance(val, bool) or not isinstance(val, (int, float, np.floating, np.integer)):
+                raise TypeError(f"params[{key!r}]: expected a number, got {type(val).__name__}")
+            clean[key] = float(val)
+        self._core = _core.Model(self._name, clean)
+
+    @property
+    def name(self) -> str:
+        """The model's name."""
+        return self._core.name
+
+    @property
+    def nx(self) -> int:
+        """Number of states."""
+        return self._core.nx
+
+    @property
+    def nu(self) -> int:
+        """Number of inputs."""
+        return self._core.nu
+
+    @property
+    def state_names(self) -> list[str]:
+        """State names, in order."""
+        return list(self._core.state_names)
+
+    @property
+    def input_names(self) -> list[str]:
+        """Input names, in order."""
+        return list(self._core.input_names)
+
+    @property
+    def params(self) -> dict[str, float]:
+        """The physical parameters, by name."""
+        return dict(self._core.parameters())
+
+    def position(self, x: Any) -> np.ndarray:
+        """Planar position `(K, 2)` (or `(2,)`) of states `x`; obstacles act on it."""
+        xs, single = batch(x, "x", self.nx)
+        (ix, sx), (iy, sy) = self._core.planar_position()
+        pos = np.stack([sx * xs[:, ix], sy * xs[:, iy]], axis=1)
+        return pos[0] if single else pos
+
+    def f(self, x: Any, u: Any) -> np.ndarray:
+        """`f(x, u)`: `(nx,)` for one point, `(K, nx)` for a batch."""
+        xs, single = batch(x, "x", self.nx)
+        us, _ = batch(u, "u", self.nu)
+        out = self._core.f(xs, us)
+        return out[0] if single else out
+
+    def jacobians(self, x: Any, u: Any) -> tuple[np.ndarray, np.ndarray]:
+        """`(A, B) = (df/dx, df/du)`: `(nx, nx), (nx, nu)`, or batched with a leading K."""
+        xs, single = batch(x, "x", self.nx)
+        us, _ = batch(u, "u", self.nu)
+        a, b = self._core.jacobians(xs, us)
+        return (a[0], b[0]) if single else (a, b)
+
+    def hessian(self, x: Any, u: Any, lam: Any) -> np.ndarray:
+        """Hessian of `lam . f(x, u)` in `(x, u)`: `(nx+nu, nx+nu)`, or batched."""
+        xs, single = batch(x, "x", self.nx)
+        us, _ = batch(u, "u", self.nu)
+        ls, _ = batch(lam, "lam", self.nx)
+        out = self._core.hessian(xs, us, ls)
+        return out[0] if single else out
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(nx={self.nx}, nu={self.nu})"
+
+
+class Ballbot(Model):
+    """The ballbot of ballbot.md: 10 states (torso angles and rates, ball angles and
+    rates), 3 omniwheel torques. `params` overrides physical parameters by name."""
+
+    _name = "ballbot"
+
+    def mass_matrix(self, x: Any) -> np.ndarray:
+        """The 5x5 mass matrix `M(q)`, `q = (phi_r, phi_p, phi_y, th_x, th_y)`."""
+        return np.array(self._core.mass_matrix(vector(x, "x", 10)))
+
+    def input_matrix(self, x: Any) -> np.ndarray:
+        """The 5x3 input matrix `S(q)`: generalised wheel forces `Q = S(q) u`."""
+        return np.array(self._core.input_matrix(vector(x, "x", 10)))
+
+    def energy(self, x: Any) -> float:
+        """Total energy `T + V` [J], `V = gam cos(phi_p) cos(phi_r)` (no constant)."""
+        return float(self._core.energy(vector(x, "x", 10)))
+
+    def motor_power(self, x: Any, u: Any) -> float:
+        """Mechanical power delivered by the motors, `u . (S(q)^T qd)` [W]."""
+        return float(self._core.motor_power(vector(x, "x", 10), vector(u, "u", 3)))
+
+
+class Quadrotor(Model):
+    """The 3D quadrotor of quadrotor.md: 12 states, 4 rotor thrusts ("+" layout)."""
+
+    _name = "quadrotor"
+
+    @property
+    def hover_thrust(self) -> float:
+        """Thrust per rotor at hover, `m g / 4`."""
+        p = self.params
+        return p["m"] * p["g"] / 4.0
