@@ -5,11 +5,26 @@
 use pyo3::prelude::*;
 
 mod model;
+mod nlp;
 
 /// The compiled core of rusttraj.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<model::Model>()?;
+    m.add_class::<nlp::PyTranscription>()?;
+    m.add_function(wrap_pyfunction!(nlp::task_fields, m)?)?;
+    m.add(
+        "SCHEME_NAMES",
+        rusttraj_transcription::SCHEME_NAMES.to_vec(),
+    )?;
+    m.add(
+        "BALLBOT_TASKS",
+        rusttraj_transcription::tasks::BALLBOT_TASKS.to_vec(),
+    )?;
+    m.add(
+        "QUADROTOR_TASKS",
+        rusttraj_transcription::tasks::QUADROTOR_TASKS.to_vec(),
+    )?;
     m.add("MODEL_NAMES", model::MODEL_NAMES.to_vec())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

@@ -1,5 +1,16 @@
 //! Direct transcription of optimal-control problems into sparse NLPs.
+//!
+//! A [`Problem`] (model, boundary states, cost weights, duration bounds, obstacles, bounds)
+//! is transcribed by a [`Scheme`] on `N` nodes into a [`Transcription`], which implements
+//! the solver-facing [`Nlp`] interface with exact sparse derivatives.
 
 pub mod nlp;
+pub mod problem;
+pub mod scheme;
+pub mod tasks;
+mod transcription;
 
 pub use nlp::Nlp;
+pub use problem::{Obstacle, Problem, ProblemError, Terminal};
+pub use scheme::{Guess, Scheme, GUESS_NAMES, SCHEME_NAMES};
+pub use transcription::Transcription;

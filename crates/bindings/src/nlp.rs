@@ -1,0 +1,306 @@
+//! `_core.Transcription`: a transcribed problem, evaluated from Python into caller-owned
+//! numpy buffers (one Rust call per solver callback, no Python loop over nodes).
+
+use crate::model::Model;
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadwriteArray1};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use rusttraj_dynamics::{Ballbot, Dynamics, Quadrotor};
+use rusttraj_transcription::{
+    tasks, Guess, Nlp, Obstacle, Problem, Scheme, Terminal, Transcription,
+};
+use std::sync::Arc;
+
+fn value_error(e: impl ToString) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// Bounds given as `(lower, upper)` lists.
+type BoundsArg = Option<(Vec<f64>, Vec<f64>)>;
+
+/// A transcribed NLP (Rust).
+#[pyclass(name = "Transcription", module = "rusttraj._core")]
+pub struct PyTranscription {
+    pub(crate) inner: Transcription,
+}
+
+fn check_len(name: &str, got: usize, want: usize) -> PyResult<()> {
+    if got != want {
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected shape ({want},), got ({got},)"
+        )));
+    }
+    Ok(())
+}
+
+/// The fields of a named task, as Python values:
+/// `(x_init, x_goal, q, r, t_bounds, obstacles, clearance, state_bounds, input_bounds,
+/// terminal, t_init)`.
+#[allow(clippy::type_complexity)]
+#[pyfunction]
+pub fn task_fields(
+    model: &Model,
+    name: &str,
+) -> PyResult<(
+    Vec<f64>,
+    Vec<f64>,
+    Vec<f64>,
+    Vec<f64>,
+    (f64, f64),
+    Vec<(f64, f64, f64)>,
+    f64,
+    BoundsArg,
+    BoundsArg,
+    &'static str,
+    f64,
+)> {
+    let params: Vec<(&str, f64)> = model.inner.parameters();
+    let p = match model.inner.name() {
+        "ballbot" => tasks::ballbot(Ballbot::with_overrides(&params).map_err(value_error)?, name),
+        _ => tasks::quadrotor(
+            Quadrotor::with_overrides(&params).map_err(value_error)?,
+            name,
+        ),
+    }
+    .map_err(value_error)?;
+    Ok((
+        p.x_init,
+        p.x_goal,
+        p.q_diag,
+        p.r_diag,
+        p.t_bounds,
+        p.obstacles
+            .iter()
+            .map(|o| (o.center[0], o.center[1], o.radius))
+            .collect(),
+        p.clearance,
+        p.state_bounds,
+        p.input_bounds,
+        match p.terminal {
+            Terminal::Constraint => "constraint",
+            Terminal::Bounds => "bounds",
+        },
+        p.t_init,
+    ))
+}
+
+#[pymethods]
+impl PyTranscription {
+    #[new]
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (model, x_init, x_goal, q, r, t_bounds, obstacles, clearance, state_bounds, input_bounds, terminal, t_init, scheme, nodes))]
+    fn new(
+        model: &Model,
+        x_init: Vec<f64>,
+        x_goal: Vec<f64>,
+        q: Vec<f64>,
+        r: Vec<f64>,
+        t_bounds: (f64, f64),
+        obstacles: Vec<(f64, f64, f64)>,
+        clearance: f64,
+        state_bounds: BoundsArg,
+        input_bounds: BoundsArg,
+        terminal: &str,
+        t_init: f64,
+        scheme: &str,
+        nodes: usize,
+    ) -> PyResult<Self> {
+        let terminal = match terminal {
+            "constraint" => Terminal::Constraint,
+            "bounds" => Terminal::Bounds,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "terminal: unknown value '{other}'; allowed: constraint, bounds"
+                )))
+            }
+        };
+        let problem = Problem {
+            model: Arc::clone(&model.inner),
+            x_init,
+            x_goal,
+            q_diag: q,
+            r_diag: r,
+            t_bounds,
+            obstacles: obstacles
+                .into_iter()
+                .map(|(cx, cy, rho)| Obstacle {
+                    center: [cx, cy],
+                    radius: rho,
+                })
+                .collect(),
+            clearance,
+            state_bounds,
+            input_bounds,
+            terminal,
+            t_init,
+        };
+        let scheme = Scheme::parse(scheme).map_err(value_error)?;
+        Ok(PyTranscription {
+            inner: Transcription::new(problem, scheme, nodes).map_err(value_error)?,
+        })
+    }
+
+    /// Number of variables.
+    #[getter]
+    fn n(&self) -> usize {
+        self.inner.n()
+    }
+
+    /// Number of constraint rows.
+    #[getter]
+    fn m(&self) -> usize {
+        self.inner.m()
+    }
+
+    /// Number of nodes.
+    #[getter]
+    fn nodes(&self) -> usize {
+        self.inner.nodes()
+    }
+
+    /// The scheme's name.
+    #[getter]
+    fn scheme(&self) -> &'static str {
+        self.inner.scheme().name()
+    }
+
+    /// `(y_lo, y_hi)`.
+    fn variable_bounds<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
+        let (lo, hi) = self.inner.variable_bounds();
+        (lo.to_vec().into_pyarray(py), hi.to_vec().into_pyarray(py))
+    }
+
+    /// `(g_lo, g_hi)`.
+    fn constraint_bounds<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
+        let (lo, hi) = self.inner.constraint_bounds();
+        (lo.to_vec().into_pyarray(py), hi.to_vec().into_pyarray(py))
+    }
+
+    /// The `zero` or `linear` initial guess.
+    fn initial_guess<'py>(
+        &self,
+        py: Python<'py>,
+        kind: &str,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let guess = Guess::parse(kind).map_err(value_error)?;
+        Ok(self.inner.initial_guess(guess).into_pyarray(py))
+    }
+
+    /// `J(y)`.
+    fn objective(&mut self, y: PyReadonlyArray1<'_, f64>) -> PyResult<f64> {
+        let y = y.as_slice()?;
+        check_len("y", y.len(), self.inner.n())?;
+        Ok(self.inner.objective(y))
+    }
+
+    /// Writes `dJ/dy` into `out`.
+    fn gradient(
+        &mut self,
+        y: PyReadonlyArray1<'_, f64>,
+        mut out: PyReadwriteArray1<'_, f64>,
+    ) -> PyResult<()> {
+        let (y, out) = (y.as_slice()?, out.as_slice_mut()?);
+        check_len("y", y.len(), self.inner.n())?;
+        check_len("out", out.len(), self.inner.n())?;
+        self.inner.gradient(y, out);
+        Ok(())
+    }
+
+    /// Writes `g(y)` into `out`.
+    fn constraints(
+        &mut self,
+        y: PyReadonlyArray1<'_, f64>,
+        mut out: PyReadwriteArray1<'_, f64>,
+    ) -> PyResult<()> {
+        let (y, out) = (y.as_slice()?, out.as_slice_mut()?);
+        check_len("y", y.len(), self.inner.n())?;
+        check_len("out", out.len(), self.inner.m())?;
+        self.inner.constraints(y, out);
+        Ok(())
+    }
+
+    /// `(rows, cols)` of the constraint Jacobian.
+    fn jacobian_structure<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (Bound<'py, PyArray1<usize>>, Bound<'py, PyArray1<usize>>) {
+        let (r, c) = self.inner.jacobian_structure();
+        (r.to_vec().into_pyarray(py), c.to_vec().into_pyarray(py))
+    }
+
+    /// Writes the Jacobian values into `out`.
+    fn jacobian_values(
+        &mut self,
+        y: PyReadonlyArray1<'_, f64>,
+        mut out: PyReadwriteArray1<'_, f64>,
+    ) -> PyResult<()> {
+        let (y, out) = (y.as_slice()?, out.as_slice_mut()?);
+        check_len("y", y.len(), self.inner.n())?;
+        check_len("out", out.len(), self.inner.jacobian_structure().0.len())?;
+        self.inner.jacobian_values(y, out);
+        Ok(())
+    }
+
+    /// `(rows, cols)` of the Lagrangian Hessian's lower triangle.
+    fn hessian_structure<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (Bound<'py, PyArray1<usize>>, Bound<'py, PyArray1<usize>>) {
+        let (r, c) = self.inner.hessian_structure();
+        (r.to_vec().into_pyarray(py), c.to_vec().into_pyarray(py))
+    }
+
+    /// Writes the Lagrangian Hessian values into `out`.
+    fn hessian_values(
+        &mut self,
+        y: PyReadonlyArray1<'_, f64>,
+        obj_factor: f64,
+        lam: PyReadonlyArray1<'_, f64>,
+        mut out: PyReadwriteArray1<'_, f64>,
+    ) -> PyResult<()> {
+        let (y, lam, out) = (y.as_slice()?, lam.as_slice()?, out.as_slice_mut()?);
+        check_len("y", y.len(), self.inner.n())?;
+        check_len("lam", lam.len(), self.inner.m())?;
+        check_len("out", out.len(), self.inner.hessian_structure().0.len())?;
+        self.inner.hessian_values(y, obj_factor, lam, out);
+        Ok(())
+    }
+
+    /// The name of every constraint row.
+    fn row_names(&self) -> Vec<String> {
+        (0..self.inner.m())
+            .map(|r| self.inner.row_name(r))
+            .collect()
+    }
+
+    /// Violation of every constraint row at `y`.
+    fn row_violations<'py>(
+        &mut self,
+        py: Python<'py>,
+        y: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let y = y.as_slice()?;
+        check_len("y", y.len(), self.inner.n())?;
+        Ok(self.inner.row_violations(y).into_pyarray(py))
+    }
+
+    /// `max_k ||zeta_k||_inf` at `y`.
+    fn max_defect(&mut self, y: PyReadonlyArray1<'_, f64>) -> PyResult<f64> {
+        let y = y.as_slice()?;
+        check_len("y", y.len(), self.inner.n())?;
+        Ok(self.inner.max_defect(y))
+    }
+
+    /// `||x_N - x_goal||_inf` at `y`.
+    fn terminal_error(&self, y: PyReadonlyArray1<'_, f64>) -> PyResult<f64> {
+        let y = y.as_slice()?;
+        check_len("y", y.len(), self.inner.n())?;
+        Ok(self.inner.terminal_error(y))
+    }
+}

@@ -1,0 +1,44 @@
+//! NLP evaluation costs at the paper's size (ballbot, N = 100).
+//! Run: `cargo bench -p rusttraj-transcription --bench nlp`.
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use rusttraj_dynamics::Ballbot;
+use rusttraj_transcription::{tasks, Guess, Nlp, Scheme, Transcription};
+
+fn nlp(c: &mut Criterion) {
+    for scheme in [Scheme::Trapezoidal, Scheme::HermiteSimpson] {
+        let problem = tasks::ballbot(Ballbot::default(), "two_obstacles").unwrap();
+        c.bench_function(&format!("setup/ballbot/{}/N100", scheme.name()), |b| {
+            b.iter(|| Transcription::new(black_box(problem.clone()), scheme, 100).unwrap())
+        });
+        let mut t = Transcription::new(problem, scheme, 100).unwrap();
+        let mut y = t.initial_guess(Guess::Linear);
+        for (i, v) in y.iter_mut().enumerate().take(1300) {
+            *v += 0.01 * ((i as f64) * 0.7).sin();
+        }
+        let lambda: Vec<f64> = (0..t.m()).map(|i| ((i as f64) * 0.3).cos()).collect();
+        let mut g = vec![0.0; t.m()];
+        let mut grad = vec![0.0; t.n()];
+        let mut jac = vec![0.0; t.jacobian_structure().0.len()];
+        let mut hess = vec![0.0; t.hessian_structure().0.len()];
+        let name = scheme.name();
+        c.bench_function(&format!("objective+gradient/ballbot/{name}/N100"), |b| {
+            b.iter(|| {
+                black_box(t.objective(&y));
+                t.gradient(&y, &mut grad)
+            })
+        });
+        c.bench_function(&format!("constraints/ballbot/{name}/N100"), |b| {
+            b.iter(|| t.constraints(&y, &mut g))
+        });
+        c.bench_function(&format!("jacobian/ballbot/{name}/N100"), |b| {
+            b.iter(|| t.jacobian_values(&y, &mut jac))
+        });
+        c.bench_function(&format!("hessian/ballbot/{name}/N100"), |b| {
+            b.iter(|| t.hessian_values(&y, 1.0, &lambda, &mut hess))
+        });
+    }
+}
+
+criterion_group!(benches, nlp);
+criterion_main!(benches);

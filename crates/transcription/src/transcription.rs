@@ -1,0 +1,866 @@
+//! The transcribed NLP: layout, bounds, objective, constraints and exact sparse derivatives.
+//!
+//! Decision vector (ballbot.md 6.1): `y = (x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, dT)`,
+//! nodes numbered from 0 here (node `k` is the spec's `k + 1`). Constraint rows, in order:
+//! the `N - 1` interval defects (`nx` rows each), the terminal rows `x_{N-1} - x_goal`
+//! (`nx` rows, only with [`Terminal::Constraint`]), and one obstacle row per node and
+//! obstacle, `|p_k - c|^2 >= (radius + clearance)^2`.
+//!
+//! Derivatives are assembled from small dense per-interval blocks (local variables
+//! `(z_k, z_{k+1}, dT)`, `z = (x, u)`) and scattered through index maps computed once.
+//! Hermite-Simpson's midpoint `x_c = (x_k + x_{k+1})/2 + dT/8 (f_k - f_{k+1})` is
+//! differentiated through exactly, second-order terms included (see `hessian_values`).
+
+// Block assembly over small dense matrices reads best with explicit indices.
+#![allow(clippy::needless_range_loop)]
+
+use crate::nlp::Nlp;
+use crate::problem::{Problem, ProblemError, Terminal};
+use crate::scheme::{Guess, Scheme};
+use std::collections::HashMap;
+
+/// Scratch space reused by every evaluation (no allocation per call).
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    /// `f` at every node, `N x nx`.
+    f: Vec<f64>,
+    /// `[df/dx | df/du]` at every node, `N x nx x nz`.
+    jac: Vec<f64>,
+    /// Hermite-Simpson midpoints `(x_c, u_c)`, `(N-1) x nz`.
+    mid_z: Vec<f64>,
+    /// `f` at the midpoints.
+    mid_f: Vec<f64>,
+    /// Jacobians at the midpoints.
+    mid_jac: Vec<f64>,
+    /// Local dense defect Jacobian, `nx x W`.
+    local_jac: Vec<f64>,
+    /// Local dense Lagrangian Hessian, `W x W`.
+    local_hess: Vec<f64>,
+    /// `C = d(x_c, u_c)/d(z_k, z_{k+1}, dT)`, `nz x W`.
+    c: Vec<f64>,
+    /// `H_c C`, `nz x W`.
+    hc_c: Vec<f64>,
+    /// Model Hessian buffer, `nz x nz`.
+    hz: Vec<f64>,
+    /// Accumulated model-Hessian multipliers per node, `N x nx`.
+    mu: Vec<f64>,
+    /// Small vectors of length `nz` / `W`.
+    vz: Vec<f64>,
+    vw: Vec<f64>,
+    lam_neg: Vec<f64>,
+}
+
+/// A [`Problem`] transcribed with a [`Scheme`] on `N` nodes: an [`Nlp`].
+#[derive(Debug, Clone)]
+pub struct Transcription {
+    problem: Problem,
+    scheme: Scheme,
+    nodes: usize,
+    nx: usize,
+    nz: usize,
+    n: usize,
+    m: usize,
+    y_lo: Vec<f64>,
+    y_hi: Vec<f64>,
+    g_lo: Vec<f64>,
+    g_hi: Vec<f64>,
+    jac_rows: Vec<usize>,
+    jac_cols: Vec<usize>,
+    /// Structural entries `(row, local col)` of one interval's defect block.
+    defect_entries: Vec<(usize, usize)>,
+    hess_rows: Vec<usize>,
+    hess_cols: Vec<usize>,
+    /// Lower-triangle entries `(i, j)` of a node block (`nz x nz`).
+    node_hess_entries: Vec<(usize, usize)>,
+    /// Global Hessian index of node `k`'s entry `e`: `node_hess_map[k * len + e]`.
+    node_hess_map: Vec<usize>,
+    /// Lower-triangle entries `(i, j)` of an interval block (`W x W`).
+    interval_hess_entries: Vec<(usize, usize)>,
+    /// Global Hessian index of interval `k`'s entry `e`.
+    interval_hess_map: Vec<usize>,
+    scratch: Scratch,
+}
+
+impl Transcription {
+    /// Transcribes `problem` with `scheme` on `nodes >= 2` nodes.
+    pub fn new(problem: Problem, scheme: Scheme, nodes: usize) -> Result<Self, ProblemError> {
+        problem.validate()?;
+        if nodes < 2 {
+            return Err(ProblemError(format!(
+                "nodes: expected at least 2, got {nodes}"
+            )));
+        }
+        let model = problem.model.clone();
+        let (nx, nz) = (model.nx(), model.nz());
+        let n = nodes * nz + 1;
+        let intervals = nodes - 1;
+        let n_terminal = if problem.terminal == Terminal::Constraint {
+            nx
+        } else {
+            0
+        };
+        let m = intervals * nx + n_terminal + nodes * problem.obstacles.len();
+        let w = 2 * nz + 1;
+        let mut t = Transcription {
+            scheme,
+            nodes,
+            nx,
+            nz,
+            n,
+            m,
+            y_lo: vec![f64::NEG_INFINITY; n],
+            y_hi: vec![f64::INFINITY; n],
+            g_lo: vec![0.0; m],
+            g_hi: vec![0.0; m],
+            jac_rows: vec![],
+            jac_cols: vec![],
+            defect_entries: vec![],
+            hess_rows: vec![],
+            hess_cols: vec![],
+            node_hess_entries: vec![],
+            node_hess_map: vec![],
+            interval_hess_entries: vec![],
+            interval_hess_map: vec![],
+            scratch: Scratch {
+                f: vec![0.0; nodes * nx],
+                jac: vec![0.0; nodes * nx * nz],
+                mid_z: vec![0.0; intervals * nz],
+                mid_f: vec![0.0; intervals * nx],
+                mid_jac: vec![0.0; intervals * nx * nz],
+                local_jac: vec![0.0; nx * w],
+                local_hess: vec![0.0; w * w],
+                c: vec![0.0; nz * w],
+                hc_c: vec![0.0; nz * w],
+                hz: vec![0.0; nz * nz],
+                mu: vec![0.0; nodes * nx],
+                vz: vec![0.0; nz],
+                vw: vec![0.0; w],
+                lam_neg: vec![0.0; nx],
+            },
+            problem,
+        };
+        t.set_bounds();
+        t.build_jacobian_structure();
+        t.build_hessian_structure();
+        Ok(t)
+    }
+
+    fn set_bounds(&mut self) {
+        let (nx, nz, nodes) = (self.nx, self.nz, self.nodes);
+        let p = &self.problem;
+        for k in 0..nodes {
+            let base = k * nz;
+            if let Some((lo, hi)) = &p.state_bounds {
+                self.y_lo[base..base + nx].copy_from_slice(lo);
+                self.y_hi[base..base + nx].copy_from_slice(hi);
+            }
+            if let Some((lo, hi)) = &p.input_bounds {
+                self.y_lo[base + nx..base + nz].copy_from_slice(lo);
+                self.y_hi[base + nx..base + nz].copy_from_slice(hi);
+            }
+        }
+        self.y_lo[..nx].copy_from_slice(&p.x_init);
+        self.y_hi[..nx].copy_from_slice(&p.x_init);
+        if p.terminal == Terminal::Bounds {
+            let base = (nodes - 1) * nz;
+            self.y_lo[base..base + nx].copy_from_slice(&p.x_goal);
+            self.y_hi[base..base + nx].copy_from_slice(&p.x_goal);
+        }
+        let (t_min, t_max) = p.t_bounds;
+        self.y_lo[self.n - 1] = t_min / (nodes - 1) as f64;
+        self.y_hi[self.n - 1] = t_max / (nodes - 1) as f64;
+        // Defect rows and terminal rows are equalities (0, 0); obstacle rows are >= r^2.
+        let obstacle_row0 = self.obstacle_row0();
+        let no = p.obstacles.len();
+        for k in 0..nodes {
+            for (o, obs) in p.obstacles.iter().enumerate() {
+                let r = obstacle_row0 + k * no + o;
+                self.g_lo[r] = p.keep_out_sq(obs);
+                self.g_hi[r] = f64::INFINITY;
+            }
+        }
+    }
+
+    fn terminal_row0(&self) -> usize {
+        (self.nodes - 1) * self.nx
+    }
+
+    fn obstacle_row0(&self) -> usize {
+        self.terminal_row0()
+            + if self.problem.terminal == Terminal::Constraint {
+                self.nx
+            } else {
+                0
+            }
+    }
+
+    /// Local column `l` of an interval block, as a global variable index.
+    fn local_to_global(&self, k: usize, l: usize) -> usize {
+        if l < 2 * self.nz {
+            k * self.nz + l
+        } else {
+            self.n - 1
+        }
+    }
+
+    fn build_jacobian_structure(&mut self) {
+        let (nx, nz) = (self.nx, self.nz);
+        let w = 2 * nz + 1;
+        let pattern = self.problem.model.jacobian_pattern();
+        let mut entries = vec![];
+        for i in 0..nx {
+            for l in 0..w {
+                let structural = match self.scheme {
+                    Scheme::HermiteSimpson => true,
+                    Scheme::Trapezoidal => l == w - 1 || l % nz == i || pattern[i * nz + l % nz],
+                    Scheme::Euler => {
+                        l == w - 1 || l == i || l == nz + i || (l < nz && pattern[i * nz + l])
+                    }
+                };
+                if structural {
+                    entries.push((i, l));
+                }
+            }
+        }
+        for k in 0..self.nodes - 1 {
+            for &(i, l) in &entries {
+                self.jac_rows.push(k * nx + i);
+                self.jac_cols.push(self.local_to_global(k, l));
+            }
+        }
+        self.defect_entries = entries;
+        if self.problem.terminal == Terminal::Constraint {
+            let base = (self.nodes - 1) * nz;
+            for i in 0..nx {
+                self.jac_rows.push(self.terminal_row0() + i);
+                self.jac_cols.push(base + i);
+            }
+        }
+        let [(ix, _), (iy, _)] = self.problem.model.planar_position();
+        let no = self.problem.obstacles.len();
+        for k in 0..self.nodes {
+            for o in 0..no {
+                let r = self.obstacle_row0() + k * no + o;
+                for idx in [ix, iy] {
+                    self.jac_rows.push(r);
+                    self.jac_cols.push(k * nz + idx);
+                }
+            }
+        }
+    }
+
+    fn build_hessian_structure(&mut self) {
+        let nz = self.nz;
+        let w = 2 * nz + 1;
+        let model_pattern = self.problem.model.hessian_pattern();
+        self.node_hess_entries = (0..nz)
+            .flat_map(|i| (0..=i).map(move |j| (i, j)))
+            .filter(|&(i, j)| i == j || model_pattern[i * nz + j])
+            .collect();
+        self.interval_hess_entries = match self.scheme {
+            Scheme::HermiteSimpson => (0..w).flat_map(|i| (0..=i).map(move |j| (i, j))).collect(),
+            Scheme::Trapezoidal => (0..2 * nz).map(|j| (w - 1, j)).collect(),
+            Scheme::Euler => (0..nz).map(|j| (w - 1, j)).collect(),
+        };
+        let mut index: HashMap<(usize, usize), usize> = HashMap::new();
+        let mut add = |r: usize, c: usize, rows: &mut Vec<usize>, cols: &mut Vec<usize>| {
+            let (r, c) = if r >= c { (r, c) } else { (c, r) };
+            *index.entry((r, c)).or_insert_with(|| {
+                rows.push(r);
+                cols.push(c);
+                rows.len() - 1
+            })
+        };
+        let (mut rows, mut cols) = (vec![], vec![]);
+        let mut node_map = Vec::with_capacity(self.nodes * self.node_hess_entries.len());
+        for k in 0..self.nodes {
+            for &(i, j) in &self.node_hess_entries {
+                node_map.push(add(k * nz + i, k * nz + j, &mut rows, &mut cols));
+            }
+        }
+        let mut interval_map =
+            Vec::with_capacity((self.nodes - 1) * self.interval_hess_entries.len());
+        for k in 0..self.nodes - 1 {
+            for &(i, j) in &self.interval_hess_entries {
+                let (gi, gj) = (self.local_to_global(k, i), self.local_to_global(k, j));
+                interval_map.push(add(gi, gj, &mut rows, &mut cols));
+            }
+        }
+        self.hess_rows = rows;
+        self.hess_cols = cols;
+        self.node_hess_map = node_map;
+        self.interval_hess_map = interval_map;
+    }
+
+    /// The problem this NLP transcribes.
+    pub fn problem(&self) -> &Problem {
+        &self.problem
+    }
+
+    /// The scheme.
+    pub fn scheme(&self) -> Scheme {
+        self.scheme
+    }
+
+    /// Number of nodes `N`.
+    pub fn nodes(&self) -> usize {
+        self.nodes
+    }
+
+    /// Index of `dT` in `y`.
+    pub fn dt_index(&self) -> usize {
+        self.n - 1
+    }
+
+    /// The primal initial guess of ballbot.md 6.6 / quadrotor.md 5.5.
+    pub fn initial_guess(&self, guess: Guess) -> Vec<f64> {
+        let (nx, nz, nodes) = (self.nx, self.nz, self.nodes);
+        let mut y = vec![0.0; self.n];
+        if guess == Guess::Linear {
+            let p = &self.problem;
+            for k in 0..nodes {
+                let s = k as f64 / (nodes - 1) as f64;
+                for i in 0..nx {
+                    y[k * nz + i] = p.x_init[i] + s * (p.x_goal[i] - p.x_init[i]);
+                }
+            }
+        }
+        y[self.n - 1] = self.problem.t_init / (nodes - 1) as f64;
+        y
+    }
+
+    /// Name of constraint row `r`, e.g. `"hermite_simpson defect, interval 17, dphi_p"`.
+    pub fn row_name(&self, r: usize) -> String {
+        let states = self.problem.model.state_names();
+        if r < self.terminal_row0() {
+            let (k, i) = (r / self.nx, r % self.nx);
+            return format!("{} defect, interval {k}, {}", self.scheme.name(), states[i]);
+        }
+        if r < self.obstacle_row0() {
+            let i = r - self.terminal_row0();
+            return format!("terminal state, node {}, {}", self.nodes - 1, states[i]);
+        }
+        let no = self.problem.obstacles.len().max(1);
+        let q = r - self.obstacle_row0();
+        format!("obstacle {}, node {}", q % no, q / no)
+    }
+
+    /// Largest absolute defect entry, `max_k ||zeta_k||_inf`.
+    pub fn max_defect(&mut self, y: &[f64]) -> f64 {
+        let mut g = vec![0.0; self.m];
+        self.constraints(y, &mut g);
+        g[..self.terminal_row0()]
+            .iter()
+            .fold(0.0, |a, v| a.max(v.abs()))
+    }
+
+    /// `||x_{N-1} - x_goal||_inf`.
+    pub fn terminal_error(&self, y: &[f64]) -> f64 {
+        let base = (self.nodes - 1) * self.nz;
+        (0..self.nx)
+            .map(|i| (y[base + i] - self.problem.x_goal[i]).abs())
+            .fold(0.0, f64::max)
+    }
+
+    /// Violation of every constraint row at `y` (0 where satisfied).
+    pub fn row_violations(&mut self, y: &[f64]) -> Vec<f64> {
+        let mut g = vec![0.0; self.m];
+        self.constraints(y, &mut g);
+        (0..self.m)
+            .map(|r| (self.g_lo[r] - g[r]).max(g[r] - self.g_hi[r]).max(0.0))
+            .collect()
+    }
+
+    fn z<'a>(&self, y: &'a [f64], k: usize) -> &'a [f64] {
+        &y[k * self.nz..(k + 1) * self.nz]
+    }
+
+    /// Node `f` (and Jacobians) into the scratch space.
+    fn eval_nodes(&mut self, y: &[f64], with_jac: bool) {
+        let (nx, nz) = (self.nx, self.nz);
+        let model = self.problem.model.as_ref();
+        for k in 0..self.nodes {
+            let z = &y[k * nz..(k + 1) * nz];
+            let f = &mut self.scratch.f[k * nx..(k + 1) * nx];
+            if with_jac {
+                let jac = &mut self.scratch.jac[k * nx * nz..(k + 1) * nx * nz];
+                model.jacobian(&z[..nx], &z[nx..], f, jac);
+            } else {
+                model.f(&z[..nx], &z[nx..], f);
+            }
+        }
+    }
+
+    /// Hermite-Simpson midpoints, their `f` (and Jacobians); needs `eval_nodes` first.
+    fn eval_midpoints(&mut self, y: &[f64], with_jac: bool) {
+        let (nx, nz) = (self.nx, self.nz);
+        let dt = y[self.n - 1];
+        let model = self.problem.model.as_ref();
+        let s = &mut self.scratch;
+        for k in 0..self.nodes - 1 {
+            let (za, zb) = (&y[k * nz..(k + 1) * nz], &y[(k + 1) * nz..(k + 2) * nz]);
+            let zc = &mut s.mid_z[k * nz..(k + 1) * nz];
+            for i in 0..nx {
+                zc[i] =
+                    0.5 * (za[i] + zb[i]) + dt / 8.0 * (s.f[k * nx + i] - s.f[(k + 1) * nx + i]);
+            }
+            for i in nx..nz {
+                zc[i] = 0.5 * (za[i] + zb[i]);
+            }
+            let fc = &mut s.mid_f[k * nx..(k + 1) * nx];
+            if with_jac {
+                let jc = &mut s.mid_jac[k * nx * nz..(k + 1) * nx * nz];
+                model.jacobian(&zc[..nx], &zc[nx..], fc, jc);
+            } else {
+                model.f(&zc[..nx], &zc[nx..], fc);
+            }
+        }
+    }
+
+    /// Quadrature weight of node `k` (times `dT`) and of the midpoints, per scheme.
+    fn node_weight(&self, k: usize) -> f64 {
+        let last = self.nodes - 1;
+        match self.scheme {
+            Scheme::Euler => {
+                if k < last {
+                    1.0
+                } else {
+                    0.0
+                }
+            }
+            Scheme::Trapezoidal => {
+                if k == 0 || k == last {
+                    0.5
+                } else {
+                    1.0
+                }
+            }
+            Scheme::HermiteSimpson => {
+                if k == 0 || k == last {
+                    1.0 / 6.0
+                } else {
+                    2.0 / 6.0
+                }
+            }
+        }
+    }
+
+    /// `(alpha_a, alpha_b)`: weights of the interval's two nodes in its quadrature.
+    fn end_weights(&self) -> (f64, f64) {
+        match self.scheme {
+            Scheme::Euler => (1.0, 0.0),
+            Scheme::Trapezoidal => (0.5, 0.5),
+            Scheme::HermiteSimpson => (1.0 / 6.0, 1.0 / 6.0),
+        }
+    }
+
+    /// `grad psi` at `z`, into `out` (length nz).
+    fn cost_gradient(&self, z: &[f64], out: &mut [f64]) {
+        let (nx, p) = (self.nx, &self.problem);
+        for i in 0..self.nz {
+            let w = if i < nx {
+                p.q_diag[i]
+            } else {
+                p.r_diag[i - nx]
+            };
+            out[i] = 2.0 * w * z[i];
+        }
+    }
+
+    fn cost_weight(&self, i: usize) -> f64 {
+        if i < self.nx {
+            self.problem.q_diag[i]
+        } else {
+            self.problem.r_diag[i - self.nx]
+        }
+    }
+}
+
+/// Pulls a gradient `gc` with respect to the midpoint `(x_c, u_c)` of interval `k` back to
+/// the local variables `(z_k, z_{k+1}, dT)`: `out = C^T gc`, using the node values `f` and
+/// Jacobians `jac` (`C` is never formed here).
+#[allow(clippy::too_many_arguments)]
+fn pullback(
+    nx: usize,
+    nz: usize,
+    f: &[f64],
+    jac: &[f64],
+    k: usize,
+    dt: f64,
+    gc: &[f64],
+    out: &mut [f64],
+) {
+    let ja = &jac[k * nx * nz..(k + 1) * nx * nz];
+    let jb = &jac[(k + 1) * nx * nz..(k + 2) * nx * nz];
+    for j in 0..nz {
+        let half = 0.5 * gc[j];
+        let (mut ta, mut tb) = (0.0, 0.0);
+        for i in 0..nx {
+            ta += gc[i] * ja[i * nz + j];
+            tb += gc[i] * jb[i * nz + j];
+        }
+        out[j] = half + dt / 8.0 * ta;
+        out[nz + j] = half - dt / 8.0 * tb;
+    }
+    let (fa, fb) = (&f[k * nx..(k + 1) * nx], &f[(k + 1) * nx..(k + 2) * nx]);
+    out[2 * nz] = (0..nx).map(|i| gc[i] * (fa[i] - fb[i])).sum::<f64>() / 8.0;
+}
+
+fn psi(p: &Problem, nx: usize, z: &[f64]) -> f64 {
+    p.running_cost(&z[..nx], &z[nx..])
+}
+
+impl Nlp for Transcription {
+    fn n(&self) -> usize {
+        self.n
+    }
+
+    fn m(&self) -> usize {
+        self.m
+    }
+
+    fn variable_bounds(&self) -> (&[f64], &[f64]) {
+        (&self.y_lo, &self.y_hi)
+    }
+
+    fn constraint_bounds(&self) -> (&[f64], &[f64]) {
+        (&self.g_lo, &self.g_hi)
+    }
+
+    fn objective(&mut self, y: &[f64]) -> f64 {
+        let (nx, dt) = (self.nx, y[self.n - 1]);
+        let nodes_sum: f64 = (0..self.nodes)
+            .map(|k| self.node_weight(k) * psi(&self.problem, nx, self.z(y, k)))
+            .sum();
+        let mut total = dt * nodes_sum;
+        if self.scheme == Scheme::HermiteSimpson {
+            self.eval_nodes(y, false);
+            self.eval_midpoints(y, false);
+            let nz = self.nz;
+            let mids: f64 = (0..self.nodes - 1)
+                .map(|k| psi(&self.problem, nx, &self.scratch.mid_z[k * nz..(k + 1) * nz]))
+                .sum();
+            total += 4.0 / 6.0 * dt * mids;
+        }
+        total
+    }
+
+    fn gradient(&mut self, y: &[f64], grad: &mut [f64]) {
+        let (nx, nz, dt) = (self.nx, self.nz, y[self.n - 1]);
+        let mut gz = std::mem::take(&mut self.scratch.vz);
+        let mut d_dt = 0.0;
+        for k in 0..self.nodes {
+            let w = self.node_weight(k);
+            let z = self.z(y, k);
+            self.cost_gradient(z, &mut gz);
+            for i in 0..nz {
+                grad[k * nz + i] = dt * w * gz[i];
+            }
+            d_dt += w * psi(&self.problem, nx, z);
+        }
+        if self.scheme == Scheme::HermiteSimpson {
+            self.eval_nodes(y, true);
+            self.eval_midpoints(y, false);
+            let mut local = std::mem::take(&mut self.scratch.vw);
+            for k in 0..self.nodes - 1 {
+                let zc = &self.scratch.mid_z[k * nz..(k + 1) * nz];
+                d_dt += 4.0 / 6.0 * psi(&self.problem, nx, zc);
+                self.cost_gradient(zc, &mut gz);
+                pullback(
+                    nx,
+                    nz,
+                    &self.scratch.f,
+                    &self.scratch.jac,
+                    k,
+                    dt,
+                    &gz,
+                    &mut local,
+                );
+                let scale = 4.0 / 6.0 * dt;
+                for l in 0..2 * nz {
+                    grad[k * nz + l] += scale * local[l];
+                }
+                d_dt += scale * local[2 * nz];
+            }
+            self.scratch.vw = local;
+        }
+        grad[self.n - 1] = d_dt;
+        self.scratch.vz = gz;
+    }
+
+    fn constraints(&mut self, y: &[f64], g: &mut [f64]) {
+        let (nx, nz, dt) = (self.nx, self.nz, y[self.n - 1]);
+        self.eval_nodes(y, false);
+        if self.scheme == Scheme::HermiteSimpson {
+            self.eval_midpoints(y, false);
+        }
+        let s = &self.scratch;
+        for k in 0..self.nodes - 1 {
+            let (xa, xb) = (&y[k * nz..k * nz + nx], &y[(k + 1) * nz..(k + 1) * nz + nx]);
+            let (fa, fb) = (&s.f[k * nx..(k + 1) * nx], &s.f[(k + 1) * nx..(k + 2) * nx]);
+            let row = &mut g[k * nx..(k + 1) * nx];
+            for i in 0..nx {
+                let step = match self.scheme {
+                    Scheme::Euler => dt * fa[i],
+                    Scheme::Trapezoidal => dt / 2.0 * (fa[i] + fb[i]),
+                    Scheme::HermiteSimpson => {
+                        dt / 6.0 * (fa[i] + 4.0 * s.mid_f[k * nx + i] + fb[i])
+                    }
+                };
+                row[i] = xb[i] - xa[i] - step;
+            }
+        }
+        if self.problem.terminal == Terminal::Constraint {
+            let base = (self.nodes - 1) * nz;
+            let r0 = self.terminal_row0();
+            for i in 0..nx {
+                g[r0 + i] = y[base + i] - self.problem.x_goal[i];
+            }
+        }
+        let [(ix, sx), (iy, sy)] = self.problem.model.planar_position();
+        let no = self.problem.obstacles.len();
+        let r0 = self.obstacle_row0();
+        for k in 0..self.nodes {
+            let (px, py) = (sx * y[k * nz + ix], sy * y[k * nz + iy]);
+            for (o, obs) in self.problem.obstacles.iter().enumerate() {
+                g[r0 + k * no + o] = (px - obs.center[0]).powi(2) + (py - obs.center[1]).powi(2);
+            }
+        }
+    }
+
+    fn jacobian_structure(&self) -> (&[usize], &[usize]) {
+        (&self.jac_rows, &self.jac_cols)
+    }
+
+    fn jacobian_values(&mut self, y: &[f64], values: &mut [f64]) {
+        let (nx, nz, dt) = (self.nx, self.nz, y[self.n - 1]);
+        let w = 2 * nz + 1;
+        self.eval_nodes(y, true);
+        if self.scheme == Scheme::HermiteSimpson {
+            self.eval_midpoints(y, true);
+        }
+        let mut d = std::mem::take(&mut self.scratch.local_jac);
+        let mut row_c = std::mem::take(&mut self.scratch.vw);
+        let per = self.defect_entries.len();
+        for k in 0..self.nodes - 1 {
+            let s = &self.scratch;
+            let (ja, jb) = (
+                &s.jac[k * nx * nz..(k + 1) * nx * nz],
+                &s.jac[(k + 1) * nx * nz..(k + 2) * nx * nz],
+            );
+            let (fa, fb) = (&s.f[k * nx..(k + 1) * nx], &s.f[(k + 1) * nx..(k + 2) * nx]);
+            d.iter_mut().for_each(|v| *v = 0.0);
+            for i in 0..nx {
+                let r = &mut d[i * w..(i + 1) * w];
+                r[i] = -1.0;
+                r[nz + i] = 1.0;
+                match self.scheme {
+                    Scheme::Euler => {
+                        for j in 0..nz {
+                            r[j] -= dt * ja[i * nz + j];
+                        }
+                        r[w - 1] = -fa[i];
+                    }
+                    Scheme::Trapezoidal => {
+                        for j in 0..nz {
+                            r[j] -= dt / 2.0 * ja[i * nz + j];
+                            r[nz + j] -= dt / 2.0 * jb[i * nz + j];
+                        }
+                        r[w - 1] = -(fa[i] + fb[i]) / 2.0;
+                    }
+                    Scheme::HermiteSimpson => {
+                        for j in 0..nz {
+                            r[j] -= dt / 6.0 * ja[i * nz + j];
+                            r[nz + j] -= dt / 6.0 * jb[i * nz + j];
+                        }
+                        r[w - 1] = -(fa[i] + 4.0 * s.mid_f[k * nx + i] + fb[i]) / 6.0;
+                    }
+                }
+            }
+            if self.scheme == Scheme::HermiteSimpson {
+                for i in 0..nx {
+                    let jc_row = &self.scratch.mid_jac[(k * nx + i) * nz..(k * nx + i + 1) * nz];
+                    pullback(
+                        nx,
+                        nz,
+                        &self.scratch.f,
+                        &self.scratch.jac,
+                        k,
+                        dt,
+                        jc_row,
+                        &mut row_c,
+                    );
+                    let r = &mut d[i * w..(i + 1) * w];
+                    for l in 0..w {
+                        r[l] -= 4.0 / 6.0 * dt * row_c[l];
+                    }
+                }
+            }
+            let out = &mut values[k * per..(k + 1) * per];
+            for (v, &(i, l)) in out.iter_mut().zip(&self.defect_entries) {
+                *v = d[i * w + l];
+            }
+        }
+        self.scratch.local_jac = d;
+        self.scratch.vw = row_c;
+        let mut idx = (self.nodes - 1) * per;
+        if self.problem.terminal == Terminal::Constraint {
+            values[idx..idx + nx].iter_mut().for_each(|v| *v = 1.0);
+            idx += nx;
+        }
+        let [(ix, sx), (iy, sy)] = self.problem.model.planar_position();
+        for k in 0..self.nodes {
+            let (px, py) = (sx * y[k * nz + ix], sy * y[k * nz + iy]);
+            for obs in &self.problem.obstacles {
+                values[idx] = 2.0 * sx * (px - obs.center[0]);
+                values[idx + 1] = 2.0 * sy * (py - obs.center[1]);
+                idx += 2;
+            }
+        }
+    }
+
+    fn hessian_structure(&self) -> (&[usize], &[usize]) {
+        (&self.hess_rows, &self.hess_cols)
+    }
+
+    fn hessian_values(&mut self, y: &[f64], obj_factor: f64, lambda: &[f64], values: &mut [f64]) {
+        let (nx, nz, dt, nodes) = (self.nx, self.nz, y[self.n - 1], self.nodes);
+        let w = 2 * nz + 1;
+        values.iter_mut().for_each(|v| *v = 0.0);
+        self.eval_nodes(y, true);
+        let hs = self.scheme == Scheme::HermiteSimpson;
+        if hs {
+            self.eval_midpoints(y, true);
+        }
+        let (alpha_a, alpha_b) = self.end_weights();
+        let mut s = std::mem::take(&mut self.scratch);
+        s.mu.iter_mut().for_each(|v| *v = 0.0);
+        let model = self.problem.model.clone();
+        let per = self.interval_hess_entries.len();
+        for k in 0..nodes - 1 {
+            let sigma = &lambda[k * nx..(k + 1) * nx];
+            let (ja, jb) = (
+                &s.jac[k * nx * nz..(k + 1) * nx * nz],
+                &s.jac[(k + 1) * nx * nz..(k + 2) * nx * nz],
+            );
+            s.local_hess.iter_mut().for_each(|v| *v = 0.0);
+            // d/dz (alpha (-sigma'f + w psi)) at both ends: the (z, dT) cross terms.
+            for (end, alpha, jac) in [(0usize, alpha_a, ja), (1, alpha_b, jb)] {
+                if alpha == 0.0 {
+                    continue;
+                }
+                let z = &y[(k + end) * nz..(k + end + 1) * nz];
+                for j in 0..nz {
+                    let jt_sigma: f64 = (0..nx).map(|i| sigma[i] * jac[i * nz + j]).sum();
+                    let grad_psi = 2.0 * self.cost_weight(j) * z[j];
+                    s.local_hess[(w - 1) * w + end * nz + j] +=
+                        alpha * (obj_factor * grad_psi - jt_sigma);
+                }
+                for i in 0..nx {
+                    s.mu[(k + end) * nx + i] -= alpha * dt * sigma[i];
+                }
+            }
+            if hs {
+                // g(c) = -sigma'f(c) + w psi(c); gc = grad g(c); v = its state part.
+                let zc = &s.mid_z[k * nz..(k + 1) * nz];
+                let jc = &s.mid_jac[k * nx * nz..(k + 1) * nx * nz];
+                for j in 0..nz {
+                    let jt_sigma: f64 = (0..nx).map(|i| sigma[i] * jc[i * nz + j]).sum();
+                    s.vz[j] = obj_factor * 2.0 * self.cost_weight(j) * zc[j] - jt_sigma;
+                }
+                let v = &s.vz[..nx];
+                for i in 0..nx {
+                    s.mu[k * nx + i] += dt * dt / 12.0 * v[i];
+                    s.mu[(k + 1) * nx + i] -= dt * dt / 12.0 * v[i];
+                }
+                for j in 0..nz {
+                    let (ta, tb): (f64, f64) = (0..nx)
+                        .map(|i| (v[i] * ja[i * nz + j], v[i] * jb[i * nz + j]))
+                        .fold((0.0, 0.0), |acc, t| (acc.0 + t.0, acc.1 + t.1));
+                    s.local_hess[(w - 1) * w + j] += dt / 12.0 * ta;
+                    s.local_hess[(w - 1) * w + nz + j] -= dt / 12.0 * tb;
+                }
+                // (4/6)(e_dT grad G' + grad G e_dT'), grad G = C' gc.
+                pullback(nx, nz, &s.f, &s.jac, k, dt, &s.vz, &mut s.vw);
+                for l in 0..w - 1 {
+                    s.local_hess[(w - 1) * w + l] += 4.0 / 6.0 * s.vw[l];
+                }
+                s.local_hess[(w - 1) * w + w - 1] += 2.0 * 4.0 / 6.0 * s.vw[w - 1];
+                // (4 dT/6) C' H_g(c) C, H_g(c) = H(-sigma'f)(c) + w 2 diag(Q, R).
+                for i in 0..nx {
+                    s.lam_neg[i] = -sigma[i];
+                }
+                model.hessian(&zc[..nx], &zc[nx..], &s.lam_neg, &mut s.hz);
+                for i in 0..nz {
+                    s.hz[i * nz + i] += obj_factor * 2.0 * self.cost_weight(i);
+                }
+                self.fill_c(&mut s, k, dt);
+                for i in 0..nz {
+                    for l in 0..w {
+                        s.hc_c[i * w + l] =
+                            (0..nz).map(|q| s.hz[i * nz + q] * s.c[q * w + l]).sum();
+                    }
+                }
+                let scale = 4.0 / 6.0 * dt;
+                for a in 0..w {
+                    for b in 0..=a {
+                        let v: f64 = (0..nz).map(|q| s.c[q * w + a] * s.hc_c[q * w + b]).sum();
+                        s.local_hess[a * w + b] += scale * v;
+                    }
+                }
+            }
+            let map = &self.interval_hess_map[k * per..(k + 1) * per];
+            for (&gidx, &(i, j)) in map.iter().zip(&self.interval_hess_entries) {
+                values[gidx] += s.local_hess[i * w + j];
+            }
+        }
+        // Node blocks: model Hessians with the accumulated multipliers, the cost, obstacles.
+        let per_node = self.node_hess_entries.len();
+        let [(ix, sx), (iy, sy)] = model.planar_position();
+        let no = self.problem.obstacles.len();
+        let r0 = self.obstacle_row0();
+        for k in 0..nodes {
+            let z = &y[k * nz..(k + 1) * nz];
+            let mu = &s.mu[k * nx..(k + 1) * nx];
+            if mu.iter().any(|v| *v != 0.0) {
+                model.hessian(&z[..nx], &z[nx..], mu, &mut s.hz);
+            } else {
+                s.hz.iter_mut().for_each(|v| *v = 0.0);
+            }
+            let wk = obj_factor * dt * self.node_weight(k) * 2.0;
+            for i in 0..nz {
+                s.hz[i * nz + i] += wk * self.cost_weight(i);
+            }
+            for o in 0..no {
+                let l = lambda[r0 + k * no + o];
+                s.hz[ix * nz + ix] += 2.0 * sx * sx * l;
+                s.hz[iy * nz + iy] += 2.0 * sy * sy * l;
+            }
+            let map = &self.node_hess_map[k * per_node..(k + 1) * per_node];
+            for (&gidx, &(i, j)) in map.iter().zip(&self.node_hess_entries) {
+                values[gidx] += s.hz[i * nz + j];
+            }
+        }
+        self.scratch = s;
+    }
+}
+
+impl Transcription {
+    /// The explicit `C = d(x_c, u_c)/d(z_k, z_{k+1}, dT)` of interval `k` into `s.c`.
+    fn fill_c(&self, s: &mut Scratch, k: usize, dt: f64) {
+        let (nx, nz) = (self.nx, self.nz);
+        let w = 2 * nz + 1;
+        s.c.iter_mut().for_each(|v| *v = 0.0);
+        for i in 0..nz {
+            s.c[i * w + i] = 0.5;
+            s.c[i * w + nz + i] = 0.5;
+        }
+        for i in 0..nx {
+            for j in 0..nz {
+                s.c[i * w + j] += dt / 8.0 * s.jac[(k * nx + i) * nz + j];
+                s.c[i * w + nz + j] -= dt / 8.0 * s.jac[((k + 1) * nx + i) * nz + j];
+            }
+            s.c[i * w + w - 1] = (s.f[k * nx + i] - s.f[(k + 1) * nx + i]) / 8.0;
+        }
+    }
+}

@@ -1,0 +1,211 @@
+"""Motion problems: the continuous task that a transcription discretises."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from . import _core
+from ._validate import as_float_array, choice, finite, vector
+from .models import Ballbot, Model, Quadrotor
+
+Bounds = tuple[np.ndarray, np.ndarray]
+
+
+def _diag(value: Any, name: str, n: int) -> np.ndarray:
+    arr = finite(as_float_array(value, name), name)
+    if arr.shape == (n, n):
+        if np.any(arr != np.diag(np.diag(arr))):
+            raise ValueError(f"{name}: only diagonal weights are supported")
+        arr = np.diag(arr).copy()
+    if arr.shape != (n,):
+        raise ValueError(f"{name}: expected shape ({n},) or ({n}, {n}), got {arr.shape}")
+    if np.any(arr < 0):
+        raise ValueError(f"{name}: weights must be >= 0")
+    return arr
+
+
+def _bounds(value: Any, name: str, n: int) -> Bounds | None:
+    if value is None:
+        return None
+    try:
+        lo, hi = value
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a pair (lower, upper) of shape ({n},) each") from None
+    lo = as_float_array(lo, f"{name} (lower)")
+    hi = as_float_array(hi, f"{name} (upper)")
+    for part, arr in (("lower", lo), ("upper", hi)):
+        if arr.shape != (n,):
+            raise ValueError(f"{name} ({part}): expected shape ({n},), got {arr.shape}")
+        if np.any(np.isnan(arr)):
+            raise ValueError(f"{name} ({part}): NaN is not allowed (use +-inf for no bound)")
+    if np.any(lo > hi):
+        i = int(np.argmax(lo > hi))
+        raise ValueError(f"{name}: lower bound {lo[i]} exceeds upper bound {hi[i]} at index {i}")
+    return lo, hi
+
+
+class Problem:
+    """A motion task: minimise the integral of `x'Qx + u'Ru` from `x_init` to the hard goal
+    `x_goal` with duration `T` in `t_bounds`, outside circular obstacles `(cx, cy, rho)` on
+    the model's planar position (kept out to `rho + clearance`), within optional bounds.
+
+    `clearance` defaults to the robot's footprint (the ballbot's ball radius; the
+    quadrotor's 0.25 m safety margin). `terminal` is "constraint" (goal as constraint rows)
+    or "bounds" (goal as fixed variable bounds). `t_init` is the duration of the zero and
+    linear initial guesses (default: the middle of `t_bounds`).
+    """
+
+    def __init__(
+        self,
+        model: Model,
+        x_init: Any,
+        x_goal: Any,
+        Q: Any,
+        R: Any,
+        t_bounds: Sequence[float] = (1.0, 3.5),
+        obstacles: Sequence[Sequence[float]] = (),
+        state_bounds: Any = None,
+        input_bounds: Any = None,
+        clearance: float | None = None,
+        terminal: str = "constraint",
+        t_init: float | None = None,
+        name: str = "custom",
+    ) -> None:
+        if not isinstance(model, Model):
+            raise TypeError("model: expected a rusttraj model (rt.Ballbot() or rt.Quadrotor())")
+        nx, nu = model.nx, model.nu
+        self.model = model
+        self.name = name
+        self.x_init = vector(x_init, "x_init", nx)
+        self.x_goal = vector(x_goal, "x_goal", nx)
+        self.Q = _diag(Q, "Q", nx)
+        self.R = _diag(R, "R", nu)
+        tb = finite(as_float_array(t_bounds, "t_bounds"), "t_bounds")
+        if tb.shape != (2,) or not 0 < tb[0] <= tb[1]:
+            raise ValueError(f"t_bounds: expected (min, max) with 0 < min <= max, got {t_bounds}")
+        self.t_bounds = (float(tb[0]), float(tb[1]))
+        obs = finite(as_float_array(list(obstacles), "obstacles"), "obstacles")
+        if obs.size and (obs.ndim != 2 or obs.shape[1] != 3 or np.any(obs[:, 2] < 0)):
+            raise ValueError("obstacles: expected a list of (cx, cy, rho) with rho >= 0")
+        self.obstacles = [tuple(map(float, o)) for o in obs.reshape(-1, 3)]
+        self.state_bounds = _bounds(state_bounds, "state_bounds", nx)
+        self.input_bounds = _bounds(input_bounds, "input_bounds", nu)
+        if clearance is None:
+            clearance = model.params["r_b"] if isinstance(model, Ballbot) else 0.25
+        if not np.isfinite(clearance) or clearance < 0:
+            raise ValueError(f"clearance: expected a finite value >= 0, got {clearance}")
+        self.clearance = float(clearance)
+        self.terminal = choice(terminal, "terminal", ("constraint", "bounds"))
+        if t_init is None:
+            t_init = 0.5 * (self.t_bounds[0] + self.t_bounds[1])
+        if not np.isfinite(t_init) or t_init <= 0:
+            raise ValueError(f"t_init: expected a finite positive duration, got {t_init}")
+        self.t_init = float(t_init)
+
+    def transcribe(self, scheme: str, nodes: int) -> _core.Transcription:
+        """The NLP of this problem under `scheme` on `nodes` nodes (built in Rust)."""
+        choice(scheme, "scheme", _core.SCHEME_NAMES)
+        if isinstance(nodes, bool) or not isinstance(nodes, (int, np.integer)) or nodes < 2:
+            raise ValueError(f"nodes: expected an integer >= 2, got {nodes!r}")
+        bounds = [
+            None if b is None else (b[0].tolist(), b[1].tolist())
+            for b in (self.state_bounds, self.input_bounds)
+        ]
+        return _core.Transcription(
+            self.model._core,
+            self.x_init.tolist(),
+            self.x_goal.tolist(),
+            self.Q.tolist(),
+            self.R.tolist(),
+            self.t_bounds,
+            self.obstacles,
+            self.clearance,
+            bounds[0],
+            bounds[1],
+            self.terminal,
+            self.t_init,
+            scheme,
+            int(nodes),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-friendly description that `Problem.from_dict` rebuilds exactly."""
+
+        def b(v: Bounds | None) -> Any:
+            return None if v is None else [v[0].tolist(), v[1].tolist()]
+
+        return {
+            "name": self.name,
+            "model": self.model.name,
+            "params": self.model.params,
+            "x_init": self.x_init.tolist(),
+            "x_goal": self.x_goal.tolist(),
+            "Q": self.Q.tolist(),
+            "R": self.R.tolist(),
+            "t_bounds": list(self.t_bounds),
+            "obstacles": [list(o) for o in self.obstacles],
+            "clearance": self.clearance,
+            "state_bounds": b(self.state_bounds),
+            "input_bounds": b(self.input_bounds),
+            "terminal": self.terminal,
+            "t_init": self.t_init,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Problem:
+        """Inverse of `to_dict`."""
+        model_cls = {"ballbot": Ballbot, "quadrotor": Quadrotor}[d["model"]]
+        return cls(
+            model_cls(params=d["params"]),
+            d["x_init"],
+            d["x_goal"],
+            d["Q"],
+            d["R"],
+            t_bounds=d["t_bounds"],
+            obstacles=d["obstacles"],
+            state_bounds=d["state_bounds"],
+            input_bounds=d["input_bounds"],
+            clearance=d["clearance"],
+            terminal=d["terminal"],
+            t_init=d["t_init"],
+            name=d["name"],
+        )
+
+    def __repr__(self) -> str:
+        return f"Problem({self.name!r}, model={self.model.name}, obstacles={len(self.obstacles)})"
+
+
+def _task(model: Model, name: str, label: str) -> Problem:
+    (x_init, x_goal, q, r, t_bounds, obstacles, clearance, sb, ib, terminal, t_init) = (
+        _core.task_fields(model._core, name)
+    )
+    return Problem(
+        model,
+        x_init,
+        x_goal,
+        q,
+        r,
+        t_bounds=t_bounds,
+        obstacles=obstacles,
+        state_bounds=sb,
+        input_bounds=ib,
+        clearance=clearance,
+        terminal=terminal,
+        t_init=t_init,
+        name=label,
+    )
+
+
+def ballbot_task(name: str, model: Ballbot | None = None) -> Problem:
+    """A ballbot task of the paper: goto, one_obstacle, two_obstacles, two_obstacles_bounds."""
+    choice(name, "task", _core.BALLBOT_TASKS)
+    return _task(model or Ballbot(), name, f"ballbot/{name}")
+
+
+def quadrotor_task(name: str = "cylinder", model: Quadrotor | None = None) -> Problem:
+    """The quadrotor task of the paper: cylinder."""
+    choice(name, "task", _core.QUADROTOR_TASKS)
+    return _task(model or Quadrotor(), name, f"quadrotor/{name}")

@@ -1,0 +1,195 @@
+"""The result of a solve: trajectory, statistics, constraint report, interpolation."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ._validate import as_float_array
+from .problem import Problem
+
+
+@dataclass
+class Solution:
+    """A solved (or failed) transcription. `y` is the full decision vector
+    `(x_0, u_0, ..., x_{N-1}, u_{N-1}, dT)`; everything else derives from it and the
+    problem. Solver failures are Solutions with `success = False`, never exceptions."""
+
+    problem: Problem
+    scheme: str
+    nodes: int
+    solver: str
+    y: np.ndarray
+    success: bool
+    status: str
+    iterations: int
+    objective: float
+    setup_time: float
+    solve_time: float
+    timings: dict[str, float] = field(default_factory=dict)
+    multipliers: np.ndarray | None = None
+    init: str = "linear"
+    stats: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.y = np.asarray(self.y, dtype=np.float64)
+        tr = self.transcription
+        self.max_defect = float(tr.max_defect(self.y))
+        self.terminal_error = float(tr.terminal_error(self.y))
+        self._violations = np.asarray(tr.row_violations(self.y))
+
+    @property
+    def transcription(self) -> Any:
+        """The Rust NLP this solution belongs to (built on first use)."""
+        if getattr(self, "_tr", None) is None:
+            self._tr = self.problem.transcribe(self.scheme, self.nodes)
+        return self._tr
+
+    @property
+    def nx(self) -> int:
+        return self.problem.model.nx
+
+    @property
+    def nu(self) -> int:
+        return self.problem.model.nu
+
+    @property
+    def dt(self) -> float:
+        """The time step `dT`."""
+        return float(self.y[-1])
+
+    @property
+    def T(self) -> float:
+        """The duration `(N - 1) dT`."""
+        return (self.nodes - 1) * self.dt
+
+    @property
+    def t(self) -> np.ndarray:
+        """Node times, `(N,)`."""
+        return np.arange(self.nodes) * self.dt
+
+    @property
+    def x(self) -> np.ndarray:
+        """States at the nodes, `(N, nx)`."""
+        return self.y[:-1].reshape(self.nodes, self.nx + self.nu)[:, : self.nx]
+
+    @property
+    def u(self) -> np.ndarray:
+        """Inputs at the nodes, `(N, nu)`."""
+        return self.y[:-1].reshape(self.nodes, self.nx + self.nu)[:, self.nx :]
+
+    @property
+    def max_violation(self) -> float:
+        """Largest constraint-row violation."""
+        return float(self._violations.max()) if self._violations.size else 0.0
+
+    def violations(self, top: int = 10) -> list[tuple[str, float]]:
+        """The `top` largest constraint violations, by row name, largest first."""
+        order = np.argsort(-self._violations)[:top]
+        names = self.transcription.row_names()
+        return [(names[i], float(self._violations[i])) for i in order if self._violations[i] > 0]
+
+    def interpolate(self, t: Any) -> tuple[np.ndarray, np.ndarray]:
+        """`x(t), u(t)` with the scheme's own interpolant: `(K, nx), (K, nu)` for times `t`
+        (clipped to `[0, T]`).
+
+        - hermite_simpson: cubic Hermite states with slopes `f(x_k, u_k)`; controls
+          quadratic through `u_k`, `u_c = (u_k + u_{k+1})/2`, `u_{k+1}` (which is linear);
+        - trapezoidal: quadratic states `x_k + f_k s + (f_{k+1} - f_k) s^2 / (2 dT)`,
+          linear controls;
+        - euler: linear states, piecewise-constant controls.
+        """
+        ts = np.clip(np.atleast_1d(as_float_array(t, "t")), 0.0, self.T)
+        h = self.dt
+        k = np.minimum((ts / h).astype(int), self.nodes - 2)
+        s = ts - k * h
+        x, u = self.x, self.u
+        xa, xb, ua, ub = x[k], x[k + 1], u[k], u[k + 1]
+        tau = (s / h)[:, None]
+        if self.scheme == "euler":
+            xs = xa + tau * (xb - xa)
+            us = ua
+        else:
+            f = self.problem.model.f(x, u)
+            fa, fb = f[k], f[k + 1]
+            us = ua + tau * (ub - ua)
+            if self.scheme == "trapezoidal":
+                xs = xa + fa * s[:, None] + (fb - fa) * (s**2)[:, None] / (2 * h)
+            else:
+                h00 = 2 * tau**3 - 3 * tau**2 + 1
+                h10 = tau**3 - 2 * tau**2 + tau
+                h01 = -2 * tau**3 + 3 * tau**2
+                h11 = tau**3 - tau**2
+                xs = h00 * xa + h10 * h * fa + h01 * xb + h11 * h * fb
+        return xs, us
+
+    def summary(self) -> str:
+        """A one-screen summary."""
+        lines = [
+            f"{self.problem.name}: {self.scheme}, N = {self.nodes}, {self.solver}, init {self.init}",
+            f"  status        {self.status} ({'solved' if self.success else 'NOT solved'})",
+            f"  iterations    {self.iterations}",
+            f"  objective     {self.objective:.10g}",
+            f"  T             {self.T:.6f} s (dT = {self.dt:.6g} s)",
+            f"  max defect    {self.max_defect:.3e}",
+            f"  terminal err  {self.terminal_error:.3e}",
+            f"  setup time    {1e3 * self.setup_time:.2f} ms",
+            f"  solve time    {1e3 * self.solve_time:.2f} ms",
+        ]
+        if self.timings:
+            parts = ", ".join(f"{k} {1e3 * v:.1f}" for k, v in self.timings.items())
+            lines.append(f"  timings (ms)  {parts}")
+        worst = self.violations(top=3)
+        if worst:
+            lines.append("  largest violations: " + "; ".join(f"{n}: {v:.2e}" for n, v in worst))
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Lossless JSON-friendly form (floats round-trip exactly through JSON)."""
+        return {
+            "problem": self.problem.to_dict(),
+            "scheme": self.scheme,
+            "nodes": self.nodes,
+            "solver": self.solver,
+            "init": self.init,
+            "y": self.y.tolist(),
+            "success": self.success,
+            "status": self.status,
+            "iterations": self.iterations,
+            "objective": self.objective,
+            "setup_time": self.setup_time,
+            "solve_time": self.solve_time,
+            "timings": dict(self.timings),
+            "multipliers": None if self.multipliers is None else self.multipliers.tolist(),
+            "stats": dict(self.stats),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Solution:
+        """Inverse of `to_dict`."""
+        mult = d.get("multipliers")
+        return cls(
+            problem=Problem.from_dict(d["problem"]),
+            scheme=d["scheme"],
+            nodes=int(d["nodes"]),
+            solver=d["solver"],
+            y=np.asarray(d["y"], dtype=np.float64),
+            success=bool(d["success"]),
+            status=d["status"],
+            iterations=int(d["iterations"]),
+            objective=float(d["objective"]),
+            setup_time=float(d["setup_time"]),
+            solve_time=float(d["solve_time"]),
+            timings=dict(d.get("timings", {})),
+            multipliers=None if mult is None else np.asarray(mult, dtype=np.float64),
+            init=d.get("init", "linear"),
+            stats=dict(d.get("stats", {})),
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"Solution({self.problem.name}, {self.scheme}, N={self.nodes}, {self.solver}: "
+            f"{self.status}, J={self.objective:.6g}, T={self.T:.4f})"
+        )

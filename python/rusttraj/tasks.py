@@ -1,0 +1,36 @@
+"""The paper's tasks as presets: `rt.tasks.ballbot("two_obstacles")`, `rt.tasks.quadrotor()`.
+
+The definitions live in Rust (`crates/transcription/src/tasks.rs`); these return Python
+`Problem` objects built from them.
+"""
+
+from __future__ import annotations
+
+from . import _core
+from .models import Ballbot, Quadrotor
+from .problem import Problem, ballbot_task, quadrotor_task
+
+BALLBOT_TASKS: tuple[str, ...] = tuple(_core.BALLBOT_TASKS)
+QUADROTOR_TASKS: tuple[str, ...] = tuple(_core.QUADROTOR_TASKS)
+
+
+def ballbot(name: str, model: Ballbot | None = None) -> Problem:
+    """A ballbot task: goto | one_obstacle | two_obstacles | two_obstacles_bounds."""
+    return ballbot_task(name, model)
+
+
+def quadrotor(name: str = "cylinder", model: Quadrotor | None = None) -> Problem:
+    """The quadrotor task: cylinder."""
+    return quadrotor_task(name, model)
+
+
+def by_name(spec: str) -> Problem:
+    """`"ballbot/two_obstacles"` or `"quadrotor/cylinder"` as a Problem."""
+    robot, _, task = spec.partition("/")
+    if robot == "ballbot":
+        return ballbot(task)
+    if robot == "quadrotor":
+        return quadrotor(task or "cylinder")
+    raise ValueError(
+        f"task: unknown robot {robot!r} in {spec!r}; allowed: ballbot/<task>, quadrotor/<task>"
+    )

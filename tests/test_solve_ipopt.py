@@ -1,0 +1,192 @@
+"""The transcription + IPOPT path end to end: convergence, KKT, regression pins, errors."""
+
+import json
+
+import numpy as np
+import pytest
+
+import rusttraj as rt
+
+# Pinned observations (IPOPT 3.14 via cyipopt-wheels, MUMPS): (iterations, objective).
+# Iteration counts are kept in a band; objectives to 1e-6 relative.
+PINNED = {
+    ("goto", "hermite_simpson"): (10, 51.9772),
+    ("one_obstacle", "hermite_simpson"): (25, 54.0061),
+    ("two_obstacles", "hermite_simpson"): (24, 63.0362),
+}
+
+
+def passes(sol):
+    """Which side each obstacle is passed on (ballbot.md 6.8): 'R' or 'L' per obstacle."""
+    pos = sol.problem.model.position(sol.x)
+    letters = ""
+    for cx, cy, _ in sol.problem.obstacles:
+        k = int(np.argmin(np.hypot(pos[:, 0] - cx, pos[:, 1] - cy)))
+        d = pos[min(k + 1, sol.nodes - 1)] - pos[max(k - 1, 0)]
+        cross = d[0] * (cy - pos[k, 1]) - d[1] * (cx - pos[k, 0])
+        letters += "R" if cross > 0 else "L"
+    return letters
+
+
+def kkt_residual(sol):
+    """Dual infeasibility of the returned point with IPOPT's multipliers (bounds excluded
+    where active)."""
+    tr = sol.transcription
+    grad = np.zeros(tr.n)
+    tr.gradient(sol.y, grad)
+    rows, cols = tr.jacobian_structure()
+    vals = np.zeros(len(rows))
+    tr.jacobian_values(sol.y, vals)
+    jt_lam = np.zeros(tr.n)
+    np.add.at(jt_lam, cols, vals * sol.multipliers[rows])
+    r = grad + jt_lam
+    lo, hi = tr.variable_bounds()
+    free = (sol.y > lo + 1e-7) & (sol.y < hi - 1e-7)
+    return np.max(np.abs(r[free]))
+
+
+@pytest.fixture(scope="module")
+def solved():
+    out = {}
+    for task in ("goto", "one_obstacle", "two_obstacles"):
+        out[task] = rt.solve(
+            rt.tasks.ballbot(task), scheme="hermite_simpson", nodes=100, init="linear"
+        )
+    return out
+
+
+@pytest.mark.parametrize("task", ["goto", "one_obstacle", "two_obstacles"])
+def test_ballbot_hermite_simpson_converges(solved, task):
+    sol = solved[task]
+    assert sol.success and sol.status == "solve_succeeded"
+    assert sol.max_defect <= 1e-6 and sol.terminal_error <= 1e-6
+    assert sol.max_violation <= 1e-6
+    iters, objective = PINNED[(task, "hermite_simpson")]
+    assert abs(sol.iterations - iters) <= 3
+    assert sol.objective == pytest.approx(objective, rel=1e-5)
+    assert sol.T == pytest.approx(3.5, abs=1e-6), "optima at T_max (ballbot.md 6.3)"
+    assert kkt_residual(sol) < 1e-5
+    # the objective reported by IPOPT is the scheme's quadrature at the returned point
+    assert sol.transcription.objective(sol.y) == pytest.approx(sol.objective, rel=1e-12)
+
+
+def test_two_obstacles_from_linear_is_the_slalom(solved):
+    assert passes(solved["one_obstacle"]) == "R"
+    assert passes(solved["two_obstacles"]) == "RL"
+
+
+def test_timings_add_up(solved):
+    sol = solved["goto"]
+    assert set(sol.timings) == {
+        "objective",
+        "gradient",
+        "constraints",
+        "jacobian",
+        "hessian",
+        "ipopt_internal",
+    }
+    assert sum(sol.timings.values()) == pytest.approx(sol.solve_time, rel=1e-9)
+
+
+def test_incremental_init_from_previous_task(solved):
+    prev = solved["one_obstacle"]
+    sol = rt.solve(
+        rt.tasks.ballbot("two_obstacles"), scheme="hermite_simpson", nodes=100, init=prev
+    )
+    assert sol.init == "incremental" and sol.success
+    assert sol.max_defect <= 1e-6
+
+
+@pytest.mark.parametrize("scheme", ["trapezoidal", "hermite_simpson"])
+def test_quadrotor_converges_at_n50(scheme):
+    sol = rt.solve(rt.tasks.quadrotor(), scheme=scheme, nodes=50, init="zero")
+    assert sol.success, sol.status
+    # quadrotor.md 6.1: J ~ 54 family (either mirror side), T ~ 4.19 / 4.18
+    ref = {"trapezoidal": 54.3338, "hermite_simpson": 54.0563}[scheme]
+    assert sol.objective == pytest.approx(ref, rel=2e-5)
+    assert 4.1 < sol.T < 4.3
+    assert sol.max_violation <= 1e-5
+
+
+def test_solution_round_trips_losslessly(solved):
+    sol = solved["goto"]
+    d = json.loads(json.dumps(sol.to_dict()))
+    back = rt.Solution.from_dict(d)
+    np.testing.assert_array_equal(back.y, sol.y)
+    assert back.objective == sol.objective and back.status == sol.status
+    assert back.max_defect == sol.max_defect
+
+
+def test_interpolant_passes_through_the_nodes(solved):
+    sol = solved["two_obstacles"]
+    x, u = sol.interpolate(sol.t)
+    np.testing.assert_allclose(x, sol.x, atol=1e-12)
+    np.testing.assert_allclose(u, sol.u, atol=1e-12)
+    # cubic Hermite: the derivative at the nodes is f(x_k, u_k)
+    h = 1e-6
+    t = sol.t[10]
+    xp, _ = sol.interpolate(t + h)
+    xm, _ = sol.interpolate(t - h)
+    np.testing.assert_allclose(
+        (xp - xm)[0] / (2 * h), sol.problem.model.f(sol.x[10], sol.u[10]), atol=1e-5
+    )
+
+
+def test_violations_report_names_rows():
+    sol = rt.solve(
+        rt.tasks.ballbot("two_obstacles"), scheme="trapezoidal", nodes=30, init="linear", max_iter=2
+    )
+    assert not sol.success and sol.status == "maximum_iterations_exceeded"
+    report = sol.violations(top=5)
+    assert report and all(v > 0 for _, v in report)
+    assert any("defect, interval" in name or "obstacle" in name for name, _ in report)
+
+
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        ({"scheme": "rk4"}, ["scheme", "hermite_simpson"]),
+        ({"nodes": 1}, ["nodes", ">= 2"]),
+        ({"init": "random"}, ["init", "zero", "linear"]),
+        ({"solver": "snopt"}, ["solver", "ipopt", "sqp"]),
+        ({"tol": float("nan")}, ["tol"]),
+        ({"options": {"no_such_option": 1}}, ["no_such_option"]),
+    ],
+)
+def test_bad_solve_arguments(kwargs, words):
+    with pytest.raises(ValueError) as info:
+        rt.solve(rt.tasks.ballbot("goto"), **{"nodes": 10, **kwargs})
+    for w in words:
+        assert w in str(info.value)
+
+
+def test_bad_problem_arguments():
+    with pytest.raises(ValueError, match="task.*goto"):
+        rt.tasks.ballbot("slalom")
+    m = rt.Ballbot()
+    with pytest.raises(ValueError, match="t_bounds"):
+        rt.Problem(m, np.zeros(10), np.zeros(10), np.ones(10), np.ones(3), t_bounds=(3.0, 1.0))
+    with pytest.raises(ValueError, match="x_goal"):
+        rt.Problem(m, np.zeros(10), [np.nan] * 10, np.ones(10), np.ones(3))
+    with pytest.raises(ValueError, match="Q"):
+        rt.Problem(m, np.zeros(10), np.zeros(10), np.ones(9), np.ones(3))
+    small = rt.solve(rt.tasks.ballbot("goto"), nodes=10, scheme="trapezoidal")
+    with pytest.raises(ValueError, match="init"):
+        rt.solve(rt.tasks.ballbot("goto"), nodes=20, init=small)
+
+
+def test_custom_problem_matches_the_preset():
+    preset = rt.tasks.ballbot("one_obstacle")
+    custom = rt.Problem(
+        rt.Ballbot(),
+        preset.x_init,
+        preset.x_goal,
+        np.diag(preset.Q),
+        preset.R,
+        t_bounds=(1.0, 3.5),
+        obstacles=[(0.10, 1.00, 0.30)],
+        t_init=2.25,
+    )
+    a = rt.solve(preset, scheme="trapezoidal", nodes=30)
+    b = rt.solve(custom, scheme="trapezoidal", nodes=30)
+    assert a.objective == b.objective
