@@ -11,7 +11,7 @@ import rusttraj as rt
 # Iteration counts are kept in a band; objectives to 1e-6 relative.
 PINNED = {
     ("goto", "hermite_simpson"): (10, 51.9772),
-    ("one_obstacle", "hermite_simpson"): (25, 54.0061),
+    ("one_obstacle", "hermite_simpson"): (32, 54.0061),
     ("two_obstacles", "hermite_simpson"): (24, 63.0362),
 }
 

@@ -207,16 +207,21 @@ impl Transcription {
         let (nx, nz) = (self.nx, self.nz);
         let w = 2 * nz + 1;
         let pattern = self.problem.model.jacobian_pattern();
+        let c = self.midpoint_pattern(&pattern);
         let mut entries = vec![];
         for i in 0..nx {
             for l in 0..w {
-                let structural = match self.scheme {
-                    Scheme::HermiteSimpson => true,
-                    Scheme::Trapezoidal => l == w - 1 || l % nz == i || pattern[i * nz + l % nz],
-                    Scheme::Euler => {
-                        l == w - 1 || l == i || l == nz + i || (l < nz && pattern[i * nz + l])
-                    }
-                };
+                // identity and node-Jacobian terms of the defect
+                let node = l < 2 * nz && (l % nz == i || pattern[i * nz + l % nz]);
+                let structural = l == w - 1
+                    || match self.scheme {
+                        Scheme::HermiteSimpson => {
+                            // plus J_c C: through the midpoint
+                            node || (0..nz).any(|q| pattern[i * nz + q] && c[q * w + l])
+                        }
+                        Scheme::Trapezoidal => node,
+                        Scheme::Euler => l == nz + i || (l < nz && node),
+                    };
                 if structural {
                     entries.push((i, l));
                 }
@@ -258,7 +263,23 @@ impl Transcription {
             .filter(|&(i, j)| i == j || model_pattern[i * nz + j])
             .collect();
         self.interval_hess_entries = match self.scheme {
-            Scheme::HermiteSimpson => (0..w).flat_map(|i| (0..=i).map(move |j| (i, j))).collect(),
+            Scheme::HermiteSimpson => {
+                // C' H_g C through the midpoint, H_g = model Hessian + cost diagonal; the dT
+                // row is kept dense.
+                let c = self.midpoint_pattern(&self.problem.model.jacobian_pattern());
+                let hg: Vec<bool> = (0..nz * nz)
+                    .map(|e| {
+                        model_pattern[e] || (e / nz == e % nz && self.cost_weight(e % nz) != 0.0)
+                    })
+                    .collect();
+                let hc: Vec<bool> = (0..nz * w)
+                    .map(|e| (0..nz).any(|q| hg[(e / w) * nz + q] && c[q * w + e % w]))
+                    .collect();
+                (0..w)
+                    .flat_map(|i| (0..=i).map(move |j| (i, j)))
+                    .filter(|&(i, j)| i == w - 1 || (0..nz).any(|q| c[q * w + i] && hc[q * w + j]))
+                    .collect()
+            }
             Scheme::Trapezoidal => (0..2 * nz).map(|j| (w - 1, j)).collect(),
             Scheme::Euler => (0..nz).map(|j| (w - 1, j)).collect(),
         };
@@ -290,6 +311,23 @@ impl Transcription {
         self.hess_cols = cols;
         self.node_hess_map = node_map;
         self.interval_hess_map = interval_map;
+    }
+
+    /// Structural pattern of `C = d(x_c, u_c)/d(z_k, z_{k+1}, dT)` (`nz x W`) from the
+    /// model's Jacobian pattern.
+    fn midpoint_pattern(&self, jac_pattern: &[bool]) -> Vec<bool> {
+        let (nx, nz) = (self.nx, self.nz);
+        let w = 2 * nz + 1;
+        let mut c = vec![false; nz * w];
+        for q in 0..nz {
+            for j in 0..nz {
+                let through_f = q < nx && jac_pattern[q * nz + j];
+                c[q * w + j] = q == j || through_f;
+                c[q * w + nz + j] = q == j || through_f;
+            }
+            c[q * w + w - 1] = q < nx;
+        }
+        c
     }
 
     /// The problem this NLP transcribes.
