@@ -6,20 +6,30 @@ sol = rt.solve(prob, scheme="hermite_simpson", nodes=100, solver="ipopt", init="
 print(sol.summary())
 """
 
-from . import tasks
+from . import plot, tasks
 from ._core import __version__
 from .models import Ballbot, Model, Quadrotor
 from .problem import Problem
+from .simulate import Accuracy, Simulation, accuracy, hardware_experiment, simulate
 from .solution import Solution
 from .solve import solve
+from .tvlqr import Controller, tvlqr
 
 __all__ = [
+    "Accuracy",
     "Ballbot",
+    "Controller",
     "Model",
     "Problem",
     "Quadrotor",
+    "Simulation",
     "Solution",
     "__version__",
+    "accuracy",
+    "hardware_experiment",
+    "plot",
+    "simulate",
     "solve",
     "tasks",
+    "tvlqr",
 ]

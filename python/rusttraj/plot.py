@@ -1,0 +1,235 @@
+"""Figures of plans, controllers and simulations (matplotlib, headless).
+
+Each function returns a `matplotlib.figure.Figure` built without pyplot (no GUI backend,
+nothing left open) and, if `path` is given, saves it as PNG there.
+
+    rt.plot.states(sol, "x.png"); rt.plot.gains(rt.tvlqr(sol), "K.png")
+    rt.plot.path(sol, rt.simulate(sol, ctrl), "path.png")
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
+
+from .models import Model, Quadrotor
+
+_UNITS = {
+    "ballbot": {"d": "rad/s", "": "rad", "input": "N m"},
+    "quadrotor": {
+        "px": "m",
+        "py": "m",
+        "pz": "m",
+        "roll": "rad",
+        "pitch": "rad",
+        "yaw": "rad",
+        "vx": "m/s",
+        "vy": "m/s",
+        "vz": "m/s",
+        "p": "rad/s",
+        "q": "rad/s",
+        "r": "rad/s",
+        "input": "N",
+    },
+}
+
+
+def state_unit(model: Model, name: str) -> str:
+    """Unit of a state, by name."""
+    units = _UNITS.get(model.name, {})
+    if name in units:
+        return units[name]
+    if model.name == "ballbot":
+        return units["d"] if name.startswith("d") else units[""]
+    return "-"
+
+
+def input_unit(model: Model) -> str:
+    """Unit of the inputs."""
+    return _UNITS.get(model.name, {}).get("input", "-")
+
+
+def _save(fig: Figure, path: str | Path | None) -> Figure:
+    if path is not None:
+        fig.savefig(str(path), format="png", dpi=110)
+    return fig
+
+
+def _title(sol: Any) -> str:
+    prob = sol.problem
+    return f"{getattr(prob, 'name', '')}: {sol.scheme}, N = {sol.nodes}, T = {sol.T:.3f} s"
+
+
+def _fine(sol: Any, per_interval: int = 10) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    t = np.linspace(0.0, sol.T, per_interval * (sol.nodes - 1) + 1)
+    x, u = sol.interpolate(t)
+    return t, x, u
+
+
+def states(sol: Any, path: str | Path | None = None) -> Figure:
+    """The planned states over time (the scheme's interpolant; dots at the nodes), one panel
+    per state."""
+    model = sol.problem.model
+    names = model.state_names
+    t, x, _ = _fine(sol)
+    ncols = 2 if len(names) <= 10 else 3
+    nrows = math.ceil(len(names) / ncols)
+    fig = Figure(figsize=(5.0 * ncols, 1.9 * nrows + 0.6), layout="constrained")
+    axes = fig.subplots(nrows, ncols, sharex=True, squeeze=False).ravel()
+    for i, name in enumerate(names):
+        ax = axes[i]
+        ax.plot(t, x[:, i], lw=1.4, label="interpolant")
+        ax.plot(sol.t, sol.x[:, i], ".", ms=3, label="nodes")
+        ax.set_ylabel(f"{name} [{state_unit(model, name)}]")
+        ax.grid(alpha=0.3)
+    for ax in axes[len(names) :]:
+        ax.set_visible(False)
+    for ax in axes[len(names) - ncols : len(names)]:
+        ax.set_xlabel("t [s]")
+    axes[0].legend(loc="best", fontsize=8)
+    fig.suptitle("States — " + _title(sol))
+    return _save(fig, path)
+
+
+def controls(sol: Any, path: str | Path | None = None) -> Figure:
+    """The planned inputs over time (interpolant; dots at the nodes), one panel."""
+    model = sol.problem.model
+    t, _, u = _fine(sol)
+    fig = Figure(figsize=(8.0, 4.0), layout="constrained")
+    ax = fig.subplots()
+    for i, name in enumerate(model.input_names):
+        (line,) = ax.plot(t, u[:, i], lw=1.4, label=name)
+        ax.plot(sol.t, sol.u[:, i], ".", ms=3, color=line.get_color())
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(f"input [{input_unit(model)}]")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best")
+    ax.set_title("Inputs — " + _title(sol))
+    return _save(fig, path)
+
+
+def gains(controller: Any, path: str | Path | None = None) -> Figure:
+    """TVLQR gains `K(t)` grouped by control input (one panel per input, one line per state),
+    as the paper's feedback-gain figure. A failed sweep's `failure_time` is marked."""
+    model = controller.plan.model
+    t, K = controller.t_grid, controller.K_grid
+    nu = K.shape[1]
+    fig = Figure(figsize=(9.0, 2.6 * nu + 0.6), layout="constrained")
+    axes = fig.subplots(nu, 1, sharex=True, squeeze=False)[:, 0]
+    for i, ax in enumerate(axes):
+        for j, name in enumerate(model.state_names):
+            ax.plot(t, K[:, i, j], lw=1.2, label=name)
+        if controller.failure_time is not None:
+            ax.axvline(controller.failure_time, color="k", ls="--", lw=1, label="sweep failed")
+        unit = input_unit(model)
+        ax.set_ylabel(f"K[{model.input_names[i]}, :]\n[{unit} per state unit]")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("t [s]")
+    axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    fig.suptitle(f"TVLQR gains u = u* + K(t)(x* - x) ({controller.status})")
+    return _save(fig, path)
+
+
+def _sims(sim: Any) -> list[tuple[str, Any]]:
+    if sim is None:
+        return []
+    if isinstance(sim, dict):
+        return list(sim.items())
+    if isinstance(sim, Iterable):
+        return [(f"simulated {i + 1}", s) for i, s in enumerate(sim)]
+    return [("simulated", sim)]
+
+
+def path(sol: Any, sim: Any = None, path: str | Path | None = None) -> Figure:
+    """Top view (x, y) of the planned path and simulated path(s) with the obstacles (filled
+    circles of radius rho) and their clearance rings (rho + clearance, dashed); for the
+    quadrotor a 3D view with the cylinder. `sim` is a Simulation, a list of them or a dict
+    {label: Simulation}."""
+    prob = sol.problem
+    model = prob.model
+    _, x, _ = _fine(sol)
+    runs = _sims(sim)
+    if isinstance(model, Quadrotor):
+        return _save(_path3d(sol, x, runs), path)
+    p = model.position(x)
+    fig = Figure(figsize=(6.5, 6.5), layout="constrained")
+    ax = fig.subplots()
+    for k, (cx, cy, rho) in enumerate(prob.obstacles):
+        ax.add_patch(
+            Circle((cx, cy), rho, color="0.6", alpha=0.6, label="obstacle" if k == 0 else None)
+        )
+        ax.add_patch(
+            Circle(
+                (cx, cy),
+                rho + prob.clearance,
+                fill=False,
+                ls="--",
+                color="0.3",
+                label="clearance" if k == 0 else None,
+            )
+        )
+    ax.plot(p[:, 0], p[:, 1], lw=2, label=f"plan ({sol.scheme}, N = {sol.nodes})")
+    nodes = model.position(sol.x)
+    ax.plot(nodes[:, 0], nodes[:, 1], ".", ms=3, color="C0")
+    for label, s in runs:
+        ok = np.all(np.isfinite(s.position), axis=1)
+        ax.plot(s.position[ok, 0], s.position[ok, 1], lw=1.2, ls="-", label=f"{label} ({s.status})")
+    start = model.position(prob.x_init)
+    goal = model.position(prob.x_goal)
+    ax.plot(*start, "go", label="start")
+    ax.plot(*goal, "r*", ms=12, label="goal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title("Path (top view) — " + _title(sol), fontsize=10)
+    return _save(fig, path)
+
+
+def _path3d(sol: Any, x: np.ndarray, runs: list[tuple[str, Any]]) -> Figure:
+    import mpl_toolkits.mplot3d  # noqa: F401  (registers the 3d projection)
+
+    prob = sol.problem
+    fig = Figure(figsize=(7.5, 6.5), layout="constrained")
+    ax = fig.add_subplot(projection="3d")
+    z_top = max(float(np.max(x[:, 2])), float(prob.x_goal[2])) + 0.5
+    z_bot = min(float(np.min(x[:, 2])), 0.0)
+    th = np.linspace(0, 2 * np.pi, 60)
+    zz = np.linspace(z_bot, z_top, 2)
+    for k, (cx, cy, rho) in enumerate(prob.obstacles):
+        tg, zg = np.meshgrid(th, zz)
+        ax.plot_surface(cx + rho * np.cos(tg), cy + rho * np.sin(tg), zg, color="0.6", alpha=0.35)
+        r2 = rho + prob.clearance
+        for z in (z_bot, z_top):
+            ax.plot(
+                cx + r2 * np.cos(th),
+                cy + r2 * np.sin(th),
+                np.full_like(th, z),
+                "--",
+                color="0.3",
+                lw=0.8,
+                label="clearance" if (k == 0 and z == z_bot) else None,
+            )
+    ax.plot(x[:, 0], x[:, 1], x[:, 2], lw=2, label=f"plan ({sol.scheme}, N = {sol.nodes})")
+    for label, s in runs:
+        ok = np.all(np.isfinite(s.position), axis=1)
+        pos = s.position[ok]
+        ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], lw=1.2, label=f"{label} ({s.status})")
+    ax.scatter(*prob.x_init[:3], color="g", label="start")
+    ax.scatter(*prob.x_goal[:3], color="r", marker="*", s=80, label="goal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title("Path — " + _title(sol))
+    return fig
+
+
+__all__ = ["controls", "gains", "input_unit", "path", "state_unit", "states"]
