@@ -81,20 +81,36 @@ impl Default for Ballbot {
 }
 
 /// Rotation, attitude-rate map and their products at one configuration, generic over the
-/// scalar type (ballbot.md sections 3-4).
+/// scalar type (ballbot.md sections 3-4). The attitude-rate map
+/// `E = [[1, 0, -sp], [0, cr, sr cp], [0, -sr, cr cp]]` is kept implicit: its zeros and
+/// ones are spelled out in [`Terms::et`], `m_eta` and `g`, which keeps the dual-number
+/// evaluations (the derivatives) cheap.
 struct Terms<D> {
-    r: [[D; 3]; 3],
-    e: [[D; 3]; 3],
+    /// The first two rows of `R` (the third is not needed).
+    r: [[D; 3]; 2],
     w: [D; 3],
     a: [D; 3],
     /// `E^T J E`.
     m_eta: [[D; 3]; 3],
-    /// `G` (2 x 3).
+    /// `G` (2 x 3), `G[i][j] = R[i][0] E[1][j] - R[i][1] E[0][j]`.
     g: [[D; 3]; 2],
     sr: D,
     cr: D,
     sp: D,
-    cp: D,
+    /// `sr cp` and `cr cp`, the non-trivial entries of `E`'s last column.
+    srcp: D,
+    crcp: D,
+}
+
+impl<D: DualNum<f64> + Copy> Terms<D> {
+    /// `E^T v`.
+    fn et(&self, v: [D; 3]) -> [D; 3] {
+        [
+            v[0],
+            self.cr * v[1] - self.sr * v[2],
+            self.srcp * v[1] + self.crcp * v[2] - self.sp * v[0],
+        ]
+    }
 }
 
 impl Ballbot {
@@ -122,40 +138,34 @@ impl Ballbot {
         let r = [
             [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
             [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
         ];
-        let zero = D::from(0.0);
-        let one = D::from(1.0);
-        let e = [[one, zero, -sp], [zero, cr, sr * cp], [zero, -sr, cr * cp]];
+        let (srcp, crcp) = (sr * cp, cr * cp);
         let [dr, dp, dy] = deta;
-        let w = [
-            dr - sp * dy,
-            cr * dp + sr * cp * dy,
-            -sr * dp + cr * cp * dy,
-        ];
+        let w = [dr - sp * dy, cr * dp + srcp * dy, crcp * dy - sr * dp];
         let a = [
             -cp * dp * dy,
-            -sr * dr * dp + (cr * cp * dr - sr * sp * dp) * dy,
-            -cr * dr * dp - (sr * cp * dr + cr * sp * dp) * dy,
+            -sr * dr * dp + (crcp * dr - sr * sp * dp) * dy,
+            -cr * dr * dp - (srcp * dr + cr * sp * dp) * dy,
         ];
         let jd = self.derived.j;
-        let mut m_eta = [[zero; 3]; 3];
-        for (i, row) in m_eta.iter_mut().enumerate() {
-            for (j, mij) in row.iter_mut().enumerate() {
-                *mij = e[0][i] * e[0][j] * jd[0]
-                    + e[1][i] * e[1][j] * jd[1]
-                    + e[2][i] * e[2][j] * jd[2];
-            }
-        }
-        let mut g = [[zero; 3]; 2];
-        for (i, row) in g.iter_mut().enumerate() {
-            for (j, gij) in row.iter_mut().enumerate() {
-                *gij = r[i][0] * e[1][j] - r[i][1] * e[0][j];
-            }
-        }
+        let zero = D::from(0.0);
+        let m02 = -sp * jd[0];
+        let m12 = sr * crcp * (jd[1] - jd[2]);
+        let m_eta = [
+            [D::from(jd[0]), zero, m02],
+            [zero, cr * cr * jd[1] + sr * sr * jd[2], m12],
+            [
+                m02,
+                m12,
+                sp * sp * jd[0] + srcp * srcp * jd[1] + crcp * crcp * jd[2],
+            ],
+        ];
+        let g = [
+            [-r[0][1], r[0][0] * cr, r[0][0] * srcp + r[0][1] * sp],
+            [-r[1][1], r[1][0] * cr, r[1][0] * srcp + r[1][1] * sp],
+        ];
         Terms {
             r,
-            e,
             w,
             a,
             m_eta,
@@ -163,7 +173,8 @@ impl Ballbot {
             sr,
             cr,
             sp,
-            cp,
+            srcp,
+            crcp,
         }
     }
 
@@ -178,15 +189,10 @@ impl Ballbot {
             (u[1] - u[2]) * (h3 * k),
             -(u[0] + u[1] + u[2]) * k,
         ];
-        let mut q = [D::from(0.0); 5];
-        for (j, qj) in q.iter_mut().take(3).enumerate() {
-            *qj = t.e[0][j] * tau[0] + t.e[1][j] * tau[1] + t.e[2][j] * tau[2];
-        }
+        let [q0, q1, q2] = t.et(tau);
         // tau_bW = -R tau_t; Q_th = (tau_bW[1], -tau_bW[0]).
         let rt = |i: usize| t.r[i][0] * tau[0] + t.r[i][1] * tau[1] + t.r[i][2] * tau[2];
-        q[3] = -rt(1);
-        q[4] = rt(0);
-        q
+        [q0, q1, q2, -rt(1), rt(0)]
     }
 
     /// The state derivative, generic over the scalar type (ballbot.md 4.3). The 5x5 solve
@@ -210,25 +216,25 @@ impl Ballbot {
             -(w[0] * w[0] + w[1] * w[1]),
         ];
         let q_in = self.input_forces(&t, u);
+        let h = t.et(inner);
         let mut b = [D::from(0.0); 5];
         for jdx in 0..3 {
-            let h = t.e[0][jdx] * inner[0] + t.e[1][jdx] * inner[1] + t.e[2][jdx] * inner[2];
-            b[jdx] = q_in[jdx] - h;
+            b[jdx] = q_in[jdx] - h[jdx];
         }
         for i in 0..2 {
             let rv = t.r[i][0] * v[0] + t.r[i][1] * v[1] + t.r[i][2] * v[2];
             b[3 + i] = q_in[3 + i] - rv * mu;
         }
         // - dV/dq
-        b[0] += t.cp * t.sr * gam;
+        b[0] += t.srcp * gam;
         b[1] += t.sp * t.cr * gam;
 
-        // Schur complement on the angle block.
+        // Schur complement on the angle block (upper triangle: all `solve_sym3` reads).
         let k = mu * mu / c;
         let mut ms = t.m_eta;
         let mut rhs = [b[0], b[1], b[2]];
         for i in 0..3 {
-            for jj in 0..3 {
+            for jj in i..3 {
                 ms[i][jj] -= (t.g[0][i] * t.g[0][jj] + t.g[1][i] * t.g[1][jj]) * k;
             }
             rhs[i] -= (t.g[0][i] * b[3] + t.g[1][i] * b[4]) * (mu / c);
@@ -307,7 +313,8 @@ impl Ballbot {
     }
 }
 
-/// Solves the symmetric 3x3 system `m y = rhs` by the adjugate (Cramer's rule).
+/// Solves the symmetric 3x3 system `m y = rhs` by the adjugate (Cramer's rule), reading
+/// only the upper triangle of `m`.
 fn solve_sym3<D: DualNum<f64> + Copy>(m: &[[D; 3]; 3], rhs: &[D; 3]) -> [D; 3] {
     let c00 = m[1][1] * m[2][2] - m[1][2] * m[1][2];
     let c01 = m[0][2] * m[1][2] - m[0][1] * m[2][2];
@@ -323,14 +330,18 @@ fn solve_sym3<D: DualNum<f64> + Copy>(m: &[[D; 3]; 3], rhs: &[D; 3]) -> [D; 3] {
     ]
 }
 
-// f depends on every state but the ball angles (6, 8) and on all inputs; it is
-// nonlinear only in the torso angles and rates (0..6) and the inputs (10..13).
+// f depends on every state but the ball angles (6, 8) and on all inputs. It is nonlinear
+// only in the torso angles (0, 2, 4), the torso rates (1, 3, 5: quadratic, with
+// angle-dependent coefficients) and the inputs, which enter through the angle-dependent
+// input matrix only (control-affine). Hence the Hessian blocks angles x angles,
+// rates x rates and angles x (rates, inputs); rates x inputs and inputs x inputs are zero.
 crate::impl_dynamics_by_autodiff!(
     Ballbot,
     nx = 10,
     nu = 3,
     jac_active = [0, 1, 2, 3, 4, 5, 7, 9, 10, 11, 12](11),
-    hess_active = [0, 1, 2, 3, 4, 5, 10, 11, 12](9),
+    hess_sym = [[0, 2, 4](3), [1, 3, 5](3)],
+    hess_cross = [[0, 2, 4](3) x [1, 3, 5, 10, 11, 12](6)],
     name = "ballbot",
     states = BALLBOT_STATES,
     inputs = BALLBOT_INPUTS

@@ -92,14 +92,17 @@ impl Quadrotor {
 }
 
 // f depends on everything but the position (0..3); it is nonlinear in the attitude
-// (3..6), the body rates (9..12) and the thrusts (12..16, through products with the
-// attitude); the velocities enter linearly.
+// (3..6), the body rates (9..12: products with each other and with the attitude) and the
+// thrusts (12..16, through products with the attitude only: control-affine); the
+// velocities enter linearly. Hence the Hessian blocks attitude x attitude, rates x rates
+// and attitude x (rates, thrusts); rates x thrusts and thrusts x thrusts are zero.
 crate::impl_dynamics_by_autodiff!(
     Quadrotor,
     nx = 12,
     nu = 4,
     jac_active = [3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15](13),
-    hess_active = [3, 4, 5, 9, 10, 11, 12, 13, 14, 15](10),
+    hess_sym = [[3, 4, 5](3), [9, 10, 11](3)],
+    hess_cross = [[3, 4, 5](3) x [9, 10, 11, 12, 13, 14, 15](7)],
     name = "quadrotor",
     states = QUADROTOR_STATES,
     inputs = QUADROTOR_INPUTS

@@ -1,6 +1,7 @@
 //! Exact Jacobians and Hessians against central finite differences at random points, and
 //! the declared sparsity patterns against the values.
 
+use num_dual::{Derivative, Dual2SVec64};
 use rusttraj_dynamics::{Ballbot, Dynamics, Quadrotor};
 
 /// A small deterministic generator (no test dependency on a RNG crate).
@@ -105,6 +106,65 @@ fn jacobians_and_hessians_match_finite_differences() {
             check_jacobian(model.as_ref(), &z);
             check_hessian(model.as_ref(), &z, &lam);
         }
+    }
+}
+
+/// The Hessian of `lam . f` from one plain `Dual2SVec64` seeded on all of `z`
+/// (row-major `nz x nz`, not symmetrised): the reference for the block assembly.
+fn dense_hessian<const NZ: usize>(
+    eval: impl FnOnce(&[Dual2SVec64<NZ>], &[Dual2SVec64<NZ>], &mut [Dual2SVec64<NZ>]),
+    nx: usize,
+    z: &[f64],
+    lam: &[f64],
+) -> Vec<f64> {
+    let mut zd: [Dual2SVec64<NZ>; NZ] = std::array::from_fn(|i| Dual2SVec64::from_re(z[i]));
+    for (k, zk) in zd.iter_mut().enumerate() {
+        zk.v1 = Derivative::derivative_generic(nalgebra::U1, nalgebra::Const::<NZ>, k);
+    }
+    let mut fz = vec![Dual2SVec64::<NZ>::from_re(0.0); nx];
+    eval(&zd[..nx], &zd[nx..], &mut fz);
+    let mut hess = vec![0.0; NZ * NZ];
+    for (fi, li) in fz.iter().zip(lam) {
+        let v2 = fi
+            .v2
+            .unwrap_generic(nalgebra::Const::<NZ>, nalgebra::Const::<NZ>);
+        for i in 0..NZ {
+            for j in 0..NZ {
+                hess[i * NZ + j] += li * v2[(i, j)];
+            }
+        }
+    }
+    hess
+}
+
+fn assert_matches_dense(model: &dyn Dynamics, z: &[f64], lam: &[f64], dense: &[f64]) {
+    let (nx, nz) = (model.nx(), model.nz());
+    let mut hess = vec![f64::NAN; nz * nz];
+    model.hessian(&z[..nx], &z[nx..], lam, &mut hess);
+    for i in 0..nz {
+        for j in 0..nz {
+            let (got, want) = (hess[i * nz + j], dense[i * nz + j]);
+            assert!(
+                (got - want).abs() <= 1e-12 * want.abs().max(1.0),
+                "{}: d2/dz{i}dz{j}: blocks {got:e}, dense {want:e}",
+                model.name()
+            );
+        }
+    }
+}
+
+#[test]
+fn block_hessians_equal_the_dense_dual2_hessian() {
+    let mut rng = Lcg(2024);
+    let ballbot = Ballbot::default();
+    for (z, lam) in random_points(&ballbot, &mut rng, 20) {
+        let dense = dense_hessian::<13>(|x, u, out| ballbot.eval(x, u, out), 10, &z, &lam);
+        assert_matches_dense(&ballbot, &z, &lam, &dense);
+    }
+    let quadrotor = Quadrotor::default();
+    for (z, lam) in random_points(&quadrotor, &mut rng, 20) {
+        let dense = dense_hessian::<16>(|x, u, out| quadrotor.eval(x, u, out), 12, &z, &lam);
+        assert_matches_dense(&quadrotor, &z, &lam, &dense);
     }
 }
 
