@@ -1,4 +1,6 @@
-//! NLP evaluation costs at the paper's size (ballbot, N = 100).
+//! NLP evaluation costs at the paper's size (ballbot, N = 100). Every call alternates
+//! between two points, so the per-point cache of node evaluations never hits and each
+//! figure is the full cost of a fresh point.
 //! Run: `cargo bench -p rusttraj-transcription --bench nlp`.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
@@ -16,6 +18,14 @@ fn nlp(c: &mut Criterion) {
         for (i, v) in y.iter_mut().enumerate().take(1300) {
             *v += 0.01 * ((i as f64) * 0.7).sin();
         }
+        let mut y2 = y.clone();
+        y2[20] += 1e-3;
+        let points = [y, y2];
+        let mut turn = 0usize;
+        let mut next = move || {
+            turn += 1;
+            turn % 2
+        };
         let lambda: Vec<f64> = (0..t.m()).map(|i| ((i as f64) * 0.3).cos()).collect();
         let mut g = vec![0.0; t.m()];
         let mut grad = vec![0.0; t.n()];
@@ -24,18 +34,19 @@ fn nlp(c: &mut Criterion) {
         let name = scheme.name();
         c.bench_function(&format!("objective+gradient/ballbot/{name}/N100"), |b| {
             b.iter(|| {
-                black_box(t.objective(&y));
-                t.gradient(&y, &mut grad)
+                let y = &points[next()];
+                black_box(t.objective(y));
+                t.gradient(y, &mut grad)
             })
         });
         c.bench_function(&format!("constraints/ballbot/{name}/N100"), |b| {
-            b.iter(|| t.constraints(&y, &mut g))
+            b.iter(|| t.constraints(&points[next()], &mut g))
         });
         c.bench_function(&format!("jacobian/ballbot/{name}/N100"), |b| {
-            b.iter(|| t.jacobian_values(&y, &mut jac))
+            b.iter(|| t.jacobian_values(&points[next()], &mut jac))
         });
         c.bench_function(&format!("hessian/ballbot/{name}/N100"), |b| {
-            b.iter(|| t.hessian_values(&y, 1.0, &lambda, &mut hess))
+            b.iter(|| t.hessian_values(&points[next()], 1.0, &lambda, &mut hess))
         });
     }
 }

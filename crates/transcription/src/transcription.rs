@@ -48,6 +48,22 @@ struct Scratch {
     vz: Vec<f64>,
     vw: Vec<f64>,
     lam_neg: Vec<f64>,
+    /// The `y` that `f`/`jac` (and the midpoints) were last evaluated at, and how far:
+    /// solvers evaluate the objective, constraints and both derivatives at the same point,
+    /// so the node evaluations are reused until `y` changes.
+    nodes_at: Vec<f64>,
+    nodes_level: Level,
+    mid_at: Vec<f64>,
+    mid_level: Level,
+}
+
+/// How much of a point's evaluation the scratch space holds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord)]
+enum Level {
+    #[default]
+    Nothing,
+    Values,
+    Jacobians,
 }
 
 /// A [`Problem`] transcribed with a [`Scheme`] on `N` nodes: an [`Nlp`].
@@ -136,6 +152,10 @@ impl Transcription {
                 vz: vec![0.0; nz],
                 vw: vec![0.0; w],
                 lam_neg: vec![0.0; nx],
+                nodes_at: vec![f64::NAN; n],
+                nodes_level: Level::Nothing,
+                mid_at: vec![f64::NAN; n],
+                mid_level: Level::Nothing,
             },
             problem,
         };
@@ -413,8 +433,16 @@ impl Transcription {
         &y[k * self.nz..(k + 1) * self.nz]
     }
 
-    /// Node `f` (and Jacobians) into the scratch space.
+    /// Node `f` (and Jacobians) into the scratch space, unless already there for this `y`.
     fn eval_nodes(&mut self, y: &[f64], with_jac: bool) {
+        let need = if with_jac {
+            Level::Jacobians
+        } else {
+            Level::Values
+        };
+        if self.scratch.nodes_level >= need && self.scratch.nodes_at == y {
+            return;
+        }
         let (nx, nz) = (self.nx, self.nz);
         let model = self.problem.model.as_ref();
         for k in 0..self.nodes {
@@ -427,10 +455,21 @@ impl Transcription {
                 model.f(&z[..nx], &z[nx..], f);
             }
         }
+        self.scratch.nodes_at.copy_from_slice(y);
+        self.scratch.nodes_level = need;
     }
 
-    /// Hermite-Simpson midpoints, their `f` (and Jacobians); needs `eval_nodes` first.
+    /// Hermite-Simpson midpoints, their `f` (and Jacobians), unless already there for this
+    /// `y`; needs `eval_nodes` at the same `y` first.
     fn eval_midpoints(&mut self, y: &[f64], with_jac: bool) {
+        let need = if with_jac {
+            Level::Jacobians
+        } else {
+            Level::Values
+        };
+        if self.scratch.mid_level >= need && self.scratch.mid_at == y {
+            return;
+        }
         let (nx, nz) = (self.nx, self.nz);
         let dt = y[self.n - 1];
         let model = self.problem.model.as_ref();
@@ -453,6 +492,8 @@ impl Transcription {
                 model.f(&zc[..nx], &zc[nx..], fc);
             }
         }
+        s.mid_at.copy_from_slice(y);
+        s.mid_level = need;
     }
 
     /// Quadrature weight of node `k` (times `dT`) and of the midpoints, per scheme.
@@ -833,18 +874,22 @@ impl Nlp for Transcription {
                     s.hz[i * nz + i] += obj_factor * 2.0 * self.cost_weight(i);
                 }
                 self.fill_c(&mut s, k, dt);
+                s.hc_c.iter_mut().for_each(|v| *v = 0.0);
                 for i in 0..nz {
-                    for l in 0..w {
-                        s.hc_c[i * w + l] =
-                            (0..nz).map(|q| s.hz[i * nz + q] * s.c[q * w + l]).sum();
+                    for q in 0..nz {
+                        let h = s.hz[i * nz + q];
+                        if h != 0.0 {
+                            for l in 0..w {
+                                s.hc_c[i * w + l] += h * s.c[q * w + l];
+                            }
+                        }
                     }
                 }
+                // only the structural entries of C' H_g C
                 let scale = 4.0 / 6.0 * dt;
-                for a in 0..w {
-                    for b in 0..=a {
-                        let v: f64 = (0..nz).map(|q| s.c[q * w + a] * s.hc_c[q * w + b]).sum();
-                        s.local_hess[a * w + b] += scale * v;
-                    }
+                for &(a, b) in &self.interval_hess_entries {
+                    let v: f64 = (0..nz).map(|q| s.c[q * w + a] * s.hc_c[q * w + b]).sum();
+                    s.local_hess[a * w + b] += scale * v;
                 }
             }
             let map = &self.interval_hess_map[k * per..(k + 1) * per];
