@@ -190,3 +190,35 @@ def test_custom_problem_matches_the_preset():
     a = rt.solve(preset, scheme="trapezoidal", nodes=30)
     b = rt.solve(custom, scheme="trapezoidal", nodes=30)
     assert a.objective == b.objective
+
+
+def test_paper_observation_zero_guess_finds_another_minimum_on_two_obstacles():
+    """From the zero guess IPOPT passes both obstacles on the same side (RR), a worse local
+    minimum than the slalom (RL, J = 63.36) it finds from the linear guess."""
+    sol = rt.solve(rt.tasks.ballbot("two_obstacles"), scheme="trapezoidal", nodes=100, init="zero")
+    assert sol.success
+    assert passes(sol) == "RR"
+    assert sol.objective == pytest.approx(75.112173, rel=1e-5)
+
+
+def test_paper_observation_two_obstacles_bounds_fails_from_zero():
+    sol = rt.solve(
+        rt.tasks.ballbot("two_obstacles_bounds"), scheme="trapezoidal", nodes=100, init="zero"
+    )
+    assert not sol.success
+    assert sol.status == "infeasible_problem_detected"
+
+
+# quadrotor.md 6.1 reference optima per side (x-first: px > py along the path).
+QUADROTOR_REF = {
+    ("trapezoidal", 75): {"x-first": 54.190456188480, "y-first": 54.190434907497},
+    ("hermite_simpson", 75): {"x-first": 54.035534313881, "y-first": 54.035076436970},
+}
+
+
+@pytest.mark.parametrize("scheme", ["trapezoidal", "hermite_simpson"])
+def test_quadrotor_n75_matches_the_reference_optimum_of_its_side(scheme):
+    sol = rt.solve(rt.tasks.quadrotor(), scheme=scheme, nodes=75, init="zero")
+    assert sol.success
+    side = "x-first" if np.mean(sol.x[:, 0] - sol.x[:, 1]) > 0 else "y-first"
+    assert sol.objective == pytest.approx(QUADROTOR_REF[(scheme, 75)][side], rel=1e-6)
