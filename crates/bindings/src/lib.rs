@@ -6,6 +6,7 @@ use pyo3::prelude::*;
 
 mod model;
 mod nlp;
+mod sqp;
 
 /// The compiled core of rusttraj.
 #[pymodule]
@@ -13,6 +14,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<model::Model>()?;
     m.add_class::<nlp::PyTranscription>()?;
     m.add_function(wrap_pyfunction!(nlp::task_fields, m)?)?;
+    m.add_function(wrap_pyfunction!(sqp::solve_sqp, m)?)?;
     m.add(
         "SCHEME_NAMES",
         rusttraj_transcription::SCHEME_NAMES.to_vec(),

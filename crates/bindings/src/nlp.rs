@@ -5,7 +5,7 @@ use crate::model::Model;
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadwriteArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use rusttraj_dynamics::{Ballbot, Dynamics, Quadrotor};
+use rusttraj_dynamics::{Ballbot, Quadrotor};
 use rusttraj_transcription::{
     tasks, Guess, Nlp, Obstacle, Problem, Scheme, Terminal, Transcription,
 };

@@ -1,0 +1,88 @@
+//! `Transcription.solve_sqp`: the Rust SQP on a transcribed NLP, with the GIL released.
+
+use crate::nlp::PyTranscription;
+use numpy::IntoPyArray;
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
+use rusttraj_sqp::{OptionValue, SqpSettings, SqpSolver};
+use rusttraj_transcription::Nlp;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+fn option_value(name: &str, value: &Bound<'_, PyAny>) -> PyResult<OptionValue> {
+    if value.is_instance_of::<PyBool>() {
+        Ok(OptionValue::Bool(value.extract()?))
+    } else if value.is_instance_of::<PyInt>() {
+        Ok(OptionValue::Int(value.extract()?))
+    } else if value.is_instance_of::<PyFloat>() {
+        Ok(OptionValue::Float(value.extract()?))
+    } else if value.is_instance_of::<PyString>() {
+        Ok(OptionValue::Str(value.extract()?))
+    } else {
+        Err(PyValueError::new_err(format!(
+            "options['{name}']: expected a number, bool or string, got {}",
+            value.get_type().name()?
+        )))
+    }
+}
+
+/// Solves `tr` with the Rust SQP from `y0`; `options` are SQP settings by name. Returns a
+/// dict of results. The GIL is released during the solve; Ctrl-C (checked once per major
+/// iteration) ends it with status "interrupted".
+#[pyfunction]
+pub fn solve_sqp<'py>(
+    py: Python<'py>,
+    mut tr: PyRefMut<'py, PyTranscription>,
+    y0: Vec<f64>,
+    options: &Bound<'py, PyDict>,
+) -> PyResult<Bound<'py, PyDict>> {
+    if y0.len() != tr.inner.n() {
+        return Err(PyValueError::new_err(format!(
+            "y0: expected shape ({},), got ({},)",
+            tr.inner.n(),
+            y0.len()
+        )));
+    }
+    let mut settings = SqpSettings::default();
+    for (key, value) in options.iter() {
+        let name: String = key.extract()?;
+        settings
+            .set_option(&name, option_value(&name, &value)?)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    }
+    let mut solver = SqpSolver::new(settings).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let interrupted = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&interrupted);
+    solver.set_callback(move |_info| {
+        let signalled = Python::with_gil(|py| py.check_signals().is_err());
+        if signalled {
+            flag.store(true, Ordering::Relaxed);
+        }
+        !signalled
+    });
+    let nlp = &mut tr.inner;
+    let result = py
+        .allow_threads(|| solver.solve(nlp, &y0))
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let out = PyDict::new(py);
+    out.set_item("status", result.status.as_str())?;
+    out.set_item("y", result.y.into_pyarray(py))?;
+    out.set_item("lambda", result.lambda.into_pyarray(py))?;
+    out.set_item("z_lo", result.z_lo.into_pyarray(py))?;
+    out.set_item("z_hi", result.z_hi.into_pyarray(py))?;
+    out.set_item("objective", result.objective)?;
+    out.set_item("iterations", result.stats.iterations)?;
+    out.set_item("qp_iterations", result.stats.qp_iterations)?;
+    out.set_item("qp_solves", result.stats.qp_solves)?;
+    let t = result.stats.time;
+    out.set_item("time_evaluation", t.evaluation.as_secs_f64())?;
+    out.set_item("time_qp", t.qp.as_secs_f64())?;
+    out.set_item("time_line_search", t.line_search.as_secs_f64())?;
+    out.set_item("time_other", t.other.as_secs_f64())?;
+    out.set_item("primal_infeasibility", result.kkt.primal_infeasibility)?;
+    out.set_item("dual_infeasibility", result.kkt.dual_infeasibility)?;
+    out.set_item("complementarity", result.kkt.complementarity)?;
+    out.set_item("keyboard_interrupt", interrupted.load(Ordering::Relaxed))?;
+    Ok(out)
+}

@@ -1,0 +1,157 @@
+//! Making the QP Hessian positive (semi)definite: the adaptive regularisation `delta I`,
+//! the inertia test deciding the smallest acceptable `delta`, and the Gershgorin shift.
+
+use crate::error::SqpError;
+use crate::settings::SqpSettings;
+use clarabel::algebra::CscMatrix;
+use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettings};
+
+/// The adaptive regularisation `delta` (IPOPT's inertia-correction heuristic): each
+/// iteration starts from `delta_decrease * delta_last`; the inertia test grows it by
+/// `delta_increase` (`delta_increase_first` if the previous iteration needed none) until the
+/// matrix is positive definite; failures grow it by `delta_increase`, to at least
+/// `delta_init`.
+#[derive(Debug, Clone)]
+pub(crate) struct Regularization {
+    init: f64,
+    min: f64,
+    max: f64,
+    decrease: f64,
+    increase: f64,
+    increase_first: f64,
+    /// `delta` of the last iteration that needed one (0 if none).
+    last: f64,
+    /// `delta` currently in the QP Hessian.
+    current: f64,
+}
+
+impl Regularization {
+    /// The parameters from the settings, starting at `delta = 0`.
+    pub(crate) fn new(s: &SqpSettings) -> Self {
+        Self {
+            init: s.delta_init,
+            min: s.delta_min,
+            max: s.delta_max,
+            decrease: s.delta_decrease,
+            increase: s.delta_increase,
+            increase_first: s.delta_increase_first,
+            last: 0.0,
+            current: 0.0,
+        }
+    }
+
+    /// `delta` currently in the QP Hessian.
+    pub(crate) fn current(&self) -> f64 {
+        self.current
+    }
+
+    /// No regularisation in the current matrix (the previous value is kept).
+    pub(crate) fn clear(&mut self) {
+        self.current = 0.0;
+    }
+
+    /// Without an inertia test: the decayed previous value (0 once below `delta_min`).
+    pub(crate) fn decayed(&mut self) -> f64 {
+        let next = self.decrease * self.last;
+        self.last = if next < self.min { 0.0 } else { next };
+        self.current = self.last;
+        self.current
+    }
+
+    /// The smallest `delta` of the trial sequence `0, start, start*k, ...` accepted by
+    /// `is_definite`, or `None` beyond `delta_max`.
+    pub(crate) fn search(&mut self, mut is_definite: impl FnMut(f64) -> bool) -> Option<f64> {
+        if is_definite(0.0) {
+            self.current = 0.0;
+            return Some(0.0);
+        }
+        let first = self.last == 0.0;
+        let mut delta = if first {
+            self.init
+        } else {
+            (self.decrease * self.last).max(self.min)
+        };
+        let growth = if first {
+            self.increase_first
+        } else {
+            self.increase
+        };
+        while delta <= self.max {
+            if is_definite(delta) {
+                self.last = delta;
+                self.current = delta;
+                return Some(delta);
+            }
+            delta *= growth;
+        }
+        None
+    }
+
+    /// After a failed QP or line search: a larger `delta`, or `None` beyond `delta_max`.
+    pub(crate) fn increased(&mut self) -> Option<f64> {
+        let delta = (self.increase * self.current).max(self.init);
+        if delta > self.max {
+            return None;
+        }
+        self.last = delta;
+        self.current = delta;
+        Some(delta)
+    }
+}
+
+/// Positive-definiteness test of a matrix with the fixed pattern of `P` by an `LDL'`
+/// factorisation (QDLDL, AMD ordering computed once) without regularisation.
+pub(crate) struct InertiaTest {
+    factor: QDLDLFactorisation<f64>,
+    all: Vec<usize>,
+    n: usize,
+}
+
+impl InertiaTest {
+    /// Symbolic analysis of the upper-triangular pattern (every column must be nonempty).
+    pub(crate) fn new(p: &CscMatrix<f64>) -> Result<Self, SqpError> {
+        let opts = QDLDLSettings {
+            logical: true,
+            regularize_enable: false,
+            ..QDLDLSettings::default()
+        };
+        let factor = QDLDLFactorisation::new(p, Some(opts))
+            .map_err(|e| SqpError::InvalidProblem(format!("Hessian pattern: {e}")))?;
+        Ok(Self {
+            factor,
+            all: (0..p.nzval.len()).collect(),
+            n: p.n,
+        })
+    }
+
+    /// Whether the matrix with values `values` (pattern order) is positive definite.
+    pub(crate) fn is_definite(&mut self, values: &[f64]) -> bool {
+        self.factor.update_values(&self.all, values);
+        self.factor.refactor().is_ok() && self.factor.positive_inertia() == self.n
+    }
+}
+
+/// Adds to each diagonal entry of the upper-triangular matrix `(colptr, rowval, values)`
+/// the amount making its row diagonally dominant; `row_sums` and `diag` are scratch and
+/// diagonal positions.
+pub(crate) fn gershgorin_shift(
+    colptr: &[usize],
+    rowval: &[usize],
+    diag: &[usize],
+    values: &mut [f64],
+    row_sums: &mut [f64],
+) {
+    row_sums.fill(0.0);
+    for col in 0..diag.len() {
+        for k in colptr[col]..colptr[col + 1] {
+            let row = rowval[k];
+            if row != col {
+                row_sums[row] += values[k].abs();
+                row_sums[col] += values[k].abs();
+            }
+        }
+    }
+    for (&k, &sum) in diag.iter().zip(row_sums.iter()) {
+        values[k] += (sum - values[k]).max(0.0);
+    }
+}

@@ -1,0 +1,438 @@
+//! The QP subproblem in Clarabel form, built once and updated in place.
+//!
+//! `min 1/2 d'Pd + q'd  s.t.  A d + s = b, s in K` with `K = {0}^n_eq x R+^(rest)` and the
+//! row layout of [`Layout`]. The sparsity of `P` (upper triangle) and `A` is fixed at
+//! construction; every solve only overwrites values through Clarabel's `update_P`,
+//! `update_A`, `update_q` and `update_b`, with presolve and zero-dropping disabled so the
+//! structure (explicit zeros included) is kept. Clarabel solvers are created lazily at the
+//! first solve, so its equilibration is computed from representative data.
+//!
+//! The elastic variant adds slacks `t >= 0` relaxing every constraint row (one per
+//! inequality row, two per equality row) and minimises
+//! `(1/nu)(1/2 d'Pd + q'd) + sum t`: the l1-penalty QP scaled by `1/nu` so that large
+//! penalties stay well conditioned. It is always feasible (take `d = 0`).
+
+use crate::layout::Layout;
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::time::{Duration, Instant};
+
+/// How a QP solve ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum QpOutcome {
+    /// Solved (possibly to reduced accuracy); the step and duals are available.
+    Solved,
+    /// The linearised constraints are infeasible.
+    Infeasible,
+    /// Anything else: unbounded, iteration limit, numerical trouble.
+    Failed,
+}
+
+/// The elastic QP's own data (the parts that differ from the plain QP).
+struct Elastic {
+    solver: Option<DefaultSolver<f64>>,
+    p: CscMatrix<f64>,
+    a: CscMatrix<f64>,
+    q: Vec<f64>,
+    b: Vec<f64>,
+    cones: Vec<SupportedConeT<f64>>,
+}
+
+/// The QP subproblem and its Clarabel solvers.
+pub(crate) struct QpSubproblem {
+    n: usize,
+    n_eq: usize,
+    n_rows: usize,
+    p: CscMatrix<f64>,
+    a: CscMatrix<f64>,
+    q: Vec<f64>,
+    b: Vec<f64>,
+    cones: Vec<SupportedConeT<f64>>,
+    /// `(Jacobian entry, position in A.nzval, sign)` for every Jacobian-valued entry of A.
+    jac_slots: Vec<(usize, usize, f64)>,
+    /// `(row, coefficient)` of each elastic slack in the constraint rows.
+    slacks: Vec<(usize, f64)>,
+    settings: DefaultSettings<f64>,
+    solver: Option<DefaultSolver<f64>>,
+    elastic: Option<Elastic>,
+    /// The last solution's step `d`.
+    d: Vec<f64>,
+    /// The last solution's duals of the constraint rows (unscaled).
+    z: Vec<f64>,
+    /// The last solution's primal slacks `s = b - A d` of the constraint rows.
+    s: Vec<f64>,
+    /// Time spent in Clarabel (setup, updates, solves).
+    pub elapsed: Duration,
+    /// Clarabel iterations summed over all solves.
+    pub iterations: usize,
+    /// Number of solves.
+    pub solves: usize,
+}
+
+impl QpSubproblem {
+    /// Builds the QP from the layout, the upper-triangular pattern of `P` (`colptr`,
+    /// `rowval`) and the constraint matrix from [`constraint_matrix`].
+    pub(crate) fn new(
+        layout: &Layout,
+        p_colptr: Vec<usize>,
+        p_rowval: Vec<usize>,
+        (a, jac_slots): (CscMatrix<f64>, Vec<(usize, usize, f64)>),
+        qp_tol: f64,
+        qp_max_iter: u32,
+    ) -> Self {
+        let n = layout.n();
+        let n_rows = layout.n_rows;
+        let p_nnz = p_rowval.len();
+        let p = CscMatrix::new(n, n, p_colptr, p_rowval, vec![0.0; p_nnz]);
+        let mut slacks = Vec::new();
+        for rows in &layout.g_rows {
+            for (r, _) in rows.entries() {
+                if r < layout.n_eq {
+                    slacks.push((r, 1.0));
+                    slacks.push((r, -1.0));
+                } else {
+                    slacks.push((r, -1.0));
+                }
+            }
+        }
+
+        // Presolve and zero-dropping off: both would forbid the in-place updates.
+        let settings = DefaultSettings::<f64> {
+            verbose: false,
+            presolve_enable: false,
+            input_sparse_dropzeros: false,
+            tol_gap_abs: qp_tol,
+            tol_gap_rel: qp_tol,
+            tol_feas: qp_tol,
+            max_iter: qp_max_iter,
+            ..DefaultSettings::default()
+        };
+
+        Self {
+            n,
+            n_eq: layout.n_eq,
+            n_rows,
+            p,
+            a,
+            q: vec![0.0; n],
+            b: vec![0.0; n_rows],
+            cones: cones(layout.n_eq, n_rows - layout.n_eq),
+            jac_slots,
+            slacks,
+            settings,
+            solver: None,
+            elastic: None,
+            d: vec![0.0; n],
+            z: vec![0.0; n_rows],
+            s: vec![0.0; n_rows],
+            elapsed: Duration::ZERO,
+            iterations: 0,
+            solves: 0,
+        }
+    }
+
+    /// Values of `P`, in the order of the pattern given at construction.
+    pub(crate) fn p_values_mut(&mut self) -> &mut [f64] {
+        &mut self.p.nzval
+    }
+
+    /// The values of `A`, with those of `P` to be written.
+    pub(crate) fn hessian_parts(&mut self) -> (&[f64], &mut [f64]) {
+        (&self.a.nzval, &mut self.p.nzval)
+    }
+
+    /// The right-hand side `b`, see [`Layout::fill_rhs`].
+    pub(crate) fn b_mut(&mut self) -> &mut [f64] {
+        &mut self.b
+    }
+
+    /// The values of `A` and `b`, with `q` to be written.
+    pub(crate) fn linear_parts(&mut self) -> (&[f64], &[f64], &mut [f64]) {
+        (&self.a.nzval, &self.b, &mut self.q)
+    }
+
+    /// The values of `A` and `b`.
+    pub(crate) fn constraints(&self) -> (&[f64], &[f64]) {
+        (&self.a.nzval, &self.b)
+    }
+
+    /// Writes the Jacobian values (COO order of the structure) into `A`.
+    pub(crate) fn set_jacobian(&mut self, jac: &[f64]) {
+        for &(_, pos, _) in &self.jac_slots {
+            self.a.nzval[pos] = 0.0;
+        }
+        for &(k, pos, sign) in &self.jac_slots {
+            self.a.nzval[pos] += sign * jac[k];
+        }
+    }
+
+    /// `d' P d` for the current values of `P`.
+    pub(crate) fn curvature(&self, d: &[f64]) -> f64 {
+        let mut sum = 0.0;
+        for col in 0..self.n {
+            for k in self.p.colptr[col]..self.p.colptr[col + 1] {
+                let row = self.p.rowval[k];
+                let term = self.p.nzval[k] * d[row] * d[col];
+                sum += if row == col { term } else { 2.0 * term };
+            }
+        }
+        sum
+    }
+
+    /// The step of the last successful solve.
+    pub(crate) fn step(&self) -> &[f64] {
+        &self.d
+    }
+
+    /// The duals of the constraint rows of the last successful solve.
+    pub(crate) fn duals(&self) -> &[f64] {
+        &self.z
+    }
+
+    /// The primal slacks of the constraint rows of the last successful solve.
+    pub(crate) fn slacks(&self) -> &[f64] {
+        &self.s
+    }
+
+    /// Solves the plain QP.
+    pub(crate) fn solve(&mut self) -> QpOutcome {
+        let start = Instant::now();
+        let (outcome, iters) = run(
+            &mut self.solver,
+            &self.p,
+            &self.q,
+            &self.a,
+            &self.b,
+            &self.cones,
+            &self.settings,
+        );
+        if outcome == QpOutcome::Solved {
+            let sol = self.solver.as_ref().map(|s| &s.solution);
+            if let Some(sol) = sol {
+                self.d.copy_from_slice(&sol.x[..self.n]);
+                self.z.copy_from_slice(&sol.z[..self.n_rows]);
+                self.s.copy_from_slice(&sol.s[..self.n_rows]);
+            }
+        }
+        self.finish(start, iters, outcome)
+    }
+
+    /// Solves the elastic QP with penalty `nu`; the duals are returned unscaled (bounded
+    /// by `nu` in magnitude for the constraint rows).
+    pub(crate) fn solve_elastic(&mut self, nu: f64) -> QpOutcome {
+        let start = Instant::now();
+        let (n, n_rows) = (self.n, self.n_rows);
+        if self.elastic.is_none() {
+            self.elastic = Some(self.build_elastic());
+        }
+        let Some(el) = self.elastic.as_mut() else {
+            return QpOutcome::Failed;
+        };
+        for (dst, &src) in el.p.nzval.iter_mut().zip(&self.p.nzval) {
+            *dst = src / nu;
+        }
+        el.a.nzval[..self.a.nzval.len()].copy_from_slice(&self.a.nzval);
+        for (dst, &src) in el.q.iter_mut().zip(&self.q) {
+            *dst = src / nu;
+        }
+        el.b[..n_rows].copy_from_slice(&self.b);
+        let (outcome, iters) = run(
+            &mut el.solver,
+            &el.p,
+            &el.q,
+            &el.a,
+            &el.b,
+            &el.cones,
+            &self.settings,
+        );
+        if outcome == QpOutcome::Solved {
+            if let Some(sol) = el.solver.as_ref().map(|s| &s.solution) {
+                self.d.copy_from_slice(&sol.x[..n]);
+                for (dst, &src) in self.z.iter_mut().zip(&sol.z[..n_rows]) {
+                    *dst = nu * src;
+                }
+                self.s.copy_from_slice(&sol.s[..n_rows]);
+            }
+        }
+        // The elastic QP is always feasible; an infeasibility report is a numerical failure.
+        let outcome = match outcome {
+            QpOutcome::Infeasible => QpOutcome::Failed,
+            other => other,
+        };
+        self.finish(start, iters, outcome)
+    }
+
+    fn finish(&mut self, start: Instant, iters: usize, outcome: QpOutcome) -> QpOutcome {
+        self.elapsed += start.elapsed();
+        self.iterations += iters;
+        self.solves += 1;
+        if outcome == QpOutcome::Solved && !self.d.iter().chain(&self.z).all(|v| v.is_finite()) {
+            return QpOutcome::Failed;
+        }
+        outcome
+    }
+
+    fn build_elastic(&self) -> Elastic {
+        let (n, n_rows, n_t) = (self.n, self.n_rows, self.slacks.len());
+        let nx = n + n_t;
+        let mut p_colptr = self.p.colptr.clone();
+        p_colptr.resize(nx + 1, self.p.nzval.len());
+        let p = CscMatrix::new(
+            nx,
+            nx,
+            p_colptr,
+            self.p.rowval.clone(),
+            self.p.nzval.clone(),
+        );
+        let mut colptr = self.a.colptr.clone();
+        let mut rowval = self.a.rowval.clone();
+        let mut nzval = self.a.nzval.clone();
+        for (s, &(row, coef)) in self.slacks.iter().enumerate() {
+            rowval.extend([row, n_rows + s]);
+            nzval.extend([coef, -1.0]);
+            colptr.push(rowval.len());
+        }
+        let a = CscMatrix::new(n_rows + n_t, nx, colptr, rowval, nzval);
+        let mut q = vec![1.0; nx];
+        q[..n].fill(0.0);
+        Elastic {
+            solver: None,
+            p,
+            a,
+            q,
+            b: vec![0.0; n_rows + n_t],
+            cones: cones(self.n_eq, n_rows + n_t - self.n_eq),
+        }
+    }
+}
+
+/// The constraint matrix `A` of the layout's rows (constant entries for the variable
+/// bounds, zeros where Jacobian values go) and its Jacobian slots
+/// `(Jacobian entry, position in A.nzval, sign)`.
+pub(crate) fn constraint_matrix(
+    layout: &Layout,
+    jac_rows: &[usize],
+    jac_cols: &[usize],
+) -> (CscMatrix<f64>, Vec<(usize, usize, f64)>) {
+    let n = layout.n();
+    // (column, row, Jacobian entry or none, sign)
+    let mut entries: Vec<(usize, usize, Option<usize>, f64)> = Vec::new();
+    for (k, (&i, &j)) in jac_rows.iter().zip(jac_cols).enumerate() {
+        for (r, sign) in layout.g_rows[i].entries() {
+            entries.push((j, r, Some(k), sign));
+        }
+    }
+    for (j, rows) in layout.y_rows.iter().enumerate() {
+        for (r, sign) in rows.entries() {
+            entries.push((j, r, None, sign));
+        }
+    }
+    entries.sort_unstable_by_key(|e| (e.0, e.1));
+    let mut colptr = vec![0; n + 1];
+    let mut rowval = Vec::with_capacity(entries.len());
+    let mut nzval = Vec::with_capacity(entries.len());
+    let mut jac_slots = Vec::new();
+    let mut last = None;
+    for &(col, row, source, sign) in &entries {
+        if last != Some((col, row)) {
+            rowval.push(row);
+            nzval.push(0.0);
+            colptr[col + 1] += 1;
+            last = Some((col, row));
+        }
+        let pos = rowval.len() - 1;
+        match source {
+            Some(k) => jac_slots.push((k, pos, sign)),
+            None => nzval[pos] = sign,
+        }
+    }
+    for c in 0..n {
+        colptr[c + 1] += colptr[c];
+    }
+    (
+        CscMatrix::new(layout.n_rows, n, colptr, rowval, nzval),
+        jac_slots,
+    )
+}
+
+/// The cone list: zero cone then nonnegative cone, omitting empty ones.
+fn cones(n_eq: usize, n_ineq: usize) -> Vec<SupportedConeT<f64>> {
+    let mut cones = Vec::with_capacity(2);
+    if n_eq > 0 {
+        cones.push(SupportedConeT::ZeroConeT(n_eq));
+    }
+    if n_ineq > 0 {
+        cones.push(SupportedConeT::NonnegativeConeT(n_ineq));
+    }
+    cones
+}
+
+/// Solves with the existing solver (data updated in place) or a new one. If a reused
+/// solver fails, it is rebuilt once from the current data: its equilibration, computed
+/// from the data it was built with, may no longer suit the current values.
+fn run(
+    slot: &mut Option<DefaultSolver<f64>>,
+    p: &CscMatrix<f64>,
+    q: &Vec<f64>,
+    a: &CscMatrix<f64>,
+    b: &Vec<f64>,
+    cones: &[SupportedConeT<f64>],
+    settings: &DefaultSettings<f64>,
+) -> (QpOutcome, usize) {
+    let reused = slot.is_some();
+    let (outcome, iters) = attempt(slot, p, q, a, b, cones, settings);
+    if outcome == QpOutcome::Failed && reused {
+        *slot = None;
+        let (outcome, more) = attempt(slot, p, q, a, b, cones, settings);
+        return (outcome, iters + more);
+    }
+    (outcome, iters)
+}
+
+/// Creates the solver if there is none (from the current data) or updates its data in
+/// place, then solves. A panic inside Clarabel is caught and reported as a failure.
+fn attempt(
+    slot: &mut Option<DefaultSolver<f64>>,
+    p: &CscMatrix<f64>,
+    q: &Vec<f64>,
+    a: &CscMatrix<f64>,
+    b: &Vec<f64>,
+    cones: &[SupportedConeT<f64>],
+    settings: &DefaultSettings<f64>,
+) -> (QpOutcome, usize) {
+    let result = catch_unwind(AssertUnwindSafe(|| {
+        match slot {
+            Some(solver) => {
+                let updated = solver
+                    .update_P(&p.nzval)
+                    .and_then(|_| solver.update_A(&a.nzval))
+                    .and_then(|_| solver.update_q(q))
+                    .and_then(|_| solver.update_b(b));
+                if updated.is_err() {
+                    return None;
+                }
+            }
+            None => *slot = DefaultSolver::new(p, q, a, b, cones, settings.clone()).ok(),
+        }
+        let solver = slot.as_mut()?;
+        solver.solve();
+        Some((solver.solution.status, solver.solution.iterations as usize))
+    }));
+    match result {
+        Ok(Some((status, iters))) => {
+            let outcome = match status {
+                SolverStatus::Solved | SolverStatus::AlmostSolved => QpOutcome::Solved,
+                SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                    QpOutcome::Infeasible
+                }
+                _ => QpOutcome::Failed,
+            };
+            (outcome, iters)
+        }
+        _ => {
+            *slot = None;
+            (QpOutcome::Failed, 0)
+        }
+    }
+}

@@ -1,0 +1,116 @@
+//! What a solve returns: status, primal-dual point, residuals and statistics.
+
+use crate::kkt::KktResiduals;
+use std::fmt;
+use std::time::Duration;
+
+/// How a solve ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Status {
+    /// The scaled KKT conditions hold to [`SqpSettings::tol`](crate::SqpSettings::tol).
+    Solved,
+    /// [`SqpSettings::max_iter`](crate::SqpSettings::max_iter) major iterations were done.
+    IterationLimit,
+    /// The iterate is a stationary point of the constraint violation that is not feasible:
+    /// the elastic QP with the largest penalty cannot reduce the linearised violation.
+    Infeasible,
+    /// Non-finite function values, or QPs/line searches that kept failing after all retries.
+    NumericalFailure,
+    /// The interrupt flag was set or the iteration callback asked to stop.
+    Interrupted,
+}
+
+impl Status {
+    /// A lower-case name: `"solved"`, `"iteration_limit"`, `"infeasible"`,
+    /// `"numerical_failure"` or `"interrupted"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Status::Solved => "solved",
+            Status::IterationLimit => "iteration_limit",
+            Status::Infeasible => "infeasible",
+            Status::NumericalFailure => "numerical_failure",
+            Status::Interrupted => "interrupted",
+        }
+    }
+}
+
+impl fmt::Display for Status {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Wall time split into disjoint parts that add up to [`TimeBreakdown::total`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TimeBreakdown {
+    /// Every call into the NLP (functions, derivatives, Hessian), line search included.
+    pub evaluation: Duration,
+    /// Clarabel: QP setup, data updates and solves (second-order corrections included).
+    pub qp: Duration,
+    /// The line search itself, excluding the evaluations and QP solves it triggers.
+    pub line_search: Duration,
+    /// Everything else (convexification, BFGS updates, residuals, bookkeeping).
+    pub other: Duration,
+}
+
+impl TimeBreakdown {
+    /// The sum of the parts: the wall time of the solve.
+    pub fn total(&self) -> Duration {
+        self.evaluation + self.qp + self.line_search + self.other
+    }
+}
+
+/// Counters and timings of a solve.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SolveStats {
+    /// Major (accepted QP step) iterations.
+    pub iterations: usize,
+    /// Clarabel interior-point iterations, summed over all QP solves.
+    pub qp_iterations: usize,
+    /// Number of QP solves (retries, elastic QPs and second-order corrections included).
+    pub qp_solves: usize,
+    /// Wall-time breakdown.
+    pub time: TimeBreakdown,
+}
+
+/// The outcome of [`SqpSolver::solve`](crate::SqpSolver::solve).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SqpResult {
+    /// How the solve ended.
+    pub status: Status,
+    /// The final iterate.
+    pub y: Vec<f64>,
+    /// Constraint multipliers, IPOPT convention: the Lagrangian is `J + lambda . g`, so
+    /// `lambda_i >= 0` at an active upper bound and `<= 0` at an active lower bound.
+    pub lambda: Vec<f64>,
+    /// Multipliers (>= 0) of the lower variable bounds.
+    pub z_lo: Vec<f64>,
+    /// Multipliers (>= 0) of the upper variable bounds.
+    pub z_hi: Vec<f64>,
+    /// Objective `J(y)` at the final iterate.
+    pub objective: f64,
+    /// KKT residuals at the final primal-dual point.
+    pub kkt: KktResiduals,
+    /// Counters and timings.
+    pub stats: SolveStats,
+}
+
+/// Progress report passed to the iteration callback at the start of every major iteration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IterationInfo {
+    /// Major iterations done so far.
+    pub iteration: usize,
+    /// Objective at the current iterate.
+    pub objective: f64,
+    /// KKT residuals at the current primal-dual point.
+    pub kkt: KktResiduals,
+    /// Current l1 merit penalty parameter.
+    pub penalty: f64,
+    /// Regularisation `delta` added to the Hessian in the previous iteration.
+    pub regularization: f64,
+    /// Augmentation weight `rho` of the previous iteration (see
+    /// [`Convexification::Augmented`](crate::Convexification::Augmented)).
+    pub augmentation: f64,
+    /// Step length accepted in the previous iteration (0 before the first).
+    pub step_length: f64,
+}

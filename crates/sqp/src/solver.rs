@@ -1,0 +1,676 @@
+//! The SQP major-iteration loop.
+//!
+//! Each iteration: evaluate the Lagrangian Hessian at `(y, lambda)` and convexify it (or use
+//! BFGS), update the QP values in place, solve it with Clarabel (falling back to the
+//! elastic QP when the linearisation is infeasible), update the l1 penalty, and backtrack on
+//! the l1 merit function, trying a second-order correction when the full step is rejected.
+//! A QP failure, a non-descent step or a failed line search increases the regularisation
+//! and re-solves with the elastic QP (the linearisation may be satisfiable only by a step
+//! the merit function rejects), up to [`SqpSettings::max_retries`] times.
+
+use crate::coo::CooPattern;
+use crate::error::SqpError;
+use crate::eval::Evaluator;
+use crate::hessian::HessianModel;
+use crate::kkt::{residuals, KktPoint, KktResiduals};
+use crate::layout::Layout;
+use crate::line_search::Backtracking;
+use crate::merit::{linearized_violation, slope, violation, Penalty};
+use crate::qp::{constraint_matrix, QpOutcome, QpSubproblem};
+use crate::result::{IterationInfo, SolveStats, SqpResult, Status, TimeBreakdown};
+use crate::settings::SqpSettings;
+use rusttraj_transcription::Nlp;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// The elastic QP's penalty grows until its step removes at least this fraction of the
+/// reduction of the l1 constraint violation achievable with the largest penalty.
+const ELASTIC_SUFFICIENT_REDUCTION: f64 = 0.1;
+/// Growth factor of the elastic penalty.
+const ELASTIC_GROWTH: f64 = 10.0;
+/// With the largest penalty, an elastic step removing less than this fraction of the
+/// violation means the iterate is a stationary point of the violation: infeasible unless
+/// the step (driven by the objective and curvature) still decreases the merit function.
+const INFEASIBLE_REDUCTION: f64 = 1e-6;
+/// Accepted steps at an infeasible stationary point of the violation (see
+/// [`INFEASIBLE_REDUCTION`]) that may pass without the violation falling by the fraction
+/// [`STALL_PROGRESS`] before the iterate is declared infeasible.
+const STALL_ITERATIONS: usize = 5;
+/// See [`STALL_ITERATIONS`].
+const STALL_PROGRESS: f64 = 0.01;
+/// A row is left violated by an elastic step if its linearised violation exceeds this
+/// multiple of the QP tolerance (relative to the row value).
+const RELAXED_TOL: f64 = 100.0;
+/// The merit slope computed from a QP solution is exact only up to about
+/// `QP_NOISE * qp_tol * (1 + |phi| + nu)` (duality gap and feasibility tolerances).
+const QP_NOISE: f64 = 10.0;
+
+/// An iteration callback: receives the progress report, returns false to stop the solve.
+pub type IterationCallback = Box<dyn FnMut(&IterationInfo) -> bool + Send>;
+
+/// SQP solver for any [`Nlp`]; reusable across problems.
+pub struct SqpSolver {
+    settings: SqpSettings,
+    interrupt: Option<Arc<AtomicBool>>,
+    callback: Option<IterationCallback>,
+}
+
+impl SqpSolver {
+    /// A solver with validated settings.
+    pub fn new(settings: SqpSettings) -> Result<Self, SqpError> {
+        settings.validate()?;
+        Ok(Self {
+            settings,
+            interrupt: None,
+            callback: None,
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &SqpSettings {
+        &self.settings
+    }
+
+    /// A flag checked at every major iteration; once set, the solve returns
+    /// [`Status::Interrupted`] (the flag is not reset).
+    pub fn set_interrupt(&mut self, flag: Arc<AtomicBool>) {
+        self.interrupt = Some(flag);
+    }
+
+    /// A callback run at every major iteration; returning false interrupts the solve.
+    pub fn set_callback(&mut self, callback: impl FnMut(&IterationInfo) -> bool + Send + 'static) {
+        self.callback = Some(Box::new(callback));
+    }
+
+    /// Solves `nlp` from `y0` (projected onto the variable bounds). Errors only for an
+    /// inconsistent problem; every outcome of the iteration is a [`Status`].
+    pub fn solve<N: Nlp + ?Sized>(
+        &mut self,
+        nlp: &mut N,
+        y0: &[f64],
+    ) -> Result<SqpResult, SqpError> {
+        let start = Instant::now();
+        let mut run = Run::new(&self.settings, nlp, y0)?;
+        let status = run.iterate(self.interrupt.as_deref(), self.callback.as_mut());
+        Ok(run.finish(status, start))
+    }
+}
+
+/// What the QP stage of an iteration produced.
+enum Direction {
+    /// A descent direction for the merit function with the given slope bound; `allowance`
+    /// is nonzero if the predicted decrease is below the QP's accuracy. `stalled`: the
+    /// linearised violation cannot be reduced (elastic QP with the largest penalty), so if
+    /// the step is rejected the iterate is an infeasible stationary point.
+    Step {
+        slope: f64,
+        allowance: f64,
+        elastic: bool,
+        stalled: bool,
+    },
+    /// The QP failed or its step is unusable: regularise more and retry.
+    Retry,
+    /// The iterate is an infeasible stationary point of the constraint violation.
+    Infeasible,
+}
+
+/// All state of one solve, allocated up front.
+struct Run<'a, N: Nlp + ?Sized> {
+    settings: &'a SqpSettings,
+    eval: Evaluator<'a, N>,
+    layout: Layout,
+    jac: CooPattern,
+    hessian: HessianModel,
+    qp: QpSubproblem,
+    penalty: Penalty,
+    iterations: usize,
+    /// Consecutive stalled steps and the violation when they began.
+    stalled_iterations: usize,
+    stall_theta: f64,
+    step_length: f64,
+    line_search_time: Duration,
+    y: Vec<f64>,
+    y_trial: Vec<f64>,
+    f: f64,
+    f_trial: f64,
+    g: Vec<f64>,
+    g_trial: Vec<f64>,
+    theta: f64,
+    theta_trial: f64,
+    grad: Vec<f64>,
+    jac_vals: Vec<f64>,
+    lambda: Vec<f64>,
+    z_lo: Vec<f64>,
+    z_hi: Vec<f64>,
+    lambda_qp: Vec<f64>,
+    z_lo_qp: Vec<f64>,
+    z_hi_qp: Vec<f64>,
+    /// Duals (of the unmodified QP) and slacks of the QP rows of the current step.
+    z_rows: Vec<f64>,
+    s_rows: Vec<f64>,
+    d: Vec<f64>,
+    d_soc: Vec<f64>,
+    jd: Vec<f64>,
+    c_soc: Vec<f64>,
+    work: Vec<f64>,
+    s: Vec<f64>,
+}
+
+/// Whether the step `d` is below the rounding level of `y`.
+fn is_negligible(d: &[f64], y: &[f64]) -> bool {
+    let y_max = y.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    d.iter()
+        .all(|v| v.abs() <= 10.0 * f64::EPSILON * (1.0 + y_max))
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+impl<'a, N: Nlp + ?Sized> Run<'a, N> {
+    fn new(settings: &'a SqpSettings, nlp: &'a mut N, y0: &[f64]) -> Result<Self, SqpError> {
+        let (n, m) = (nlp.n(), nlp.m());
+        let (y_lo, y_hi) = nlp.variable_bounds();
+        let (g_lo, g_hi) = nlp.constraint_bounds();
+        let layout = Layout::new(y_lo, y_hi, g_lo, g_hi, n, m)?;
+        if y0.len() != n || !y0.iter().all(|v| v.is_finite()) {
+            return Err(SqpError::InvalidProblem(format!(
+                "the starting point must have {n} finite entries"
+            )));
+        }
+        let (rows, cols) = nlp.jacobian_structure();
+        if rows.len() != cols.len() {
+            return Err(SqpError::InvalidProblem(format!(
+                "Jacobian structure has {} rows and {} columns",
+                rows.len(),
+                cols.len()
+            )));
+        }
+        if let Some(k) = (0..rows.len()).find(|&k| rows[k] >= m || cols[k] >= n) {
+            return Err(SqpError::InvalidProblem(format!(
+                "Jacobian entry {k} at ({}, {}) is outside {m} x {n}",
+                rows[k], cols[k]
+            )));
+        }
+        let jac = CooPattern {
+            rows: rows.to_vec(),
+            cols: cols.to_vec(),
+        };
+        let constraint_matrix = constraint_matrix(&layout, &jac.rows, &jac.cols);
+        let (h_rows, h_cols) = nlp.hessian_structure();
+        let hessian =
+            HessianModel::new(settings, h_rows, h_cols, &constraint_matrix.0, layout.n_eq)?;
+        let (p_colptr, p_rowval) = hessian.pattern();
+        let n_rows = layout.n_rows;
+        let qp = QpSubproblem::new(
+            &layout,
+            p_colptr,
+            p_rowval,
+            constraint_matrix,
+            settings.qp_tol,
+            u32::try_from(settings.qp_max_iter).unwrap_or(u32::MAX),
+        );
+        let mut y = y0.to_vec();
+        layout.project(&mut y);
+        let nnz = jac.rows.len();
+        Ok(Self {
+            settings,
+            eval: Evaluator::new(nlp),
+            layout,
+            jac,
+            hessian,
+            qp,
+            penalty: Penalty::new(settings.penalty_init, settings.penalty_max),
+            iterations: 0,
+            stalled_iterations: 0,
+            stall_theta: f64::INFINITY,
+            step_length: 0.0,
+            line_search_time: Duration::ZERO,
+            y_trial: y.clone(),
+            y,
+            f: f64::NAN,
+            f_trial: f64::NAN,
+            g: vec![0.0; m],
+            g_trial: vec![0.0; m],
+            theta: 0.0,
+            theta_trial: 0.0,
+            grad: vec![0.0; n],
+            jac_vals: vec![0.0; nnz],
+            lambda: vec![0.0; m],
+            z_lo: vec![0.0; n],
+            z_hi: vec![0.0; n],
+            lambda_qp: vec![0.0; m],
+            z_lo_qp: vec![0.0; n],
+            z_hi_qp: vec![0.0; n],
+            z_rows: vec![0.0; n_rows],
+            s_rows: vec![0.0; n_rows],
+            d: vec![0.0; n],
+            d_soc: vec![0.0; n],
+            jd: vec![0.0; m],
+            c_soc: vec![0.0; m],
+            work: vec![0.0; n],
+            s: vec![0.0; n],
+        })
+    }
+
+    /// The major-iteration loop; returns how it ended.
+    fn iterate(
+        &mut self,
+        interrupt: Option<&AtomicBool>,
+        mut callback: Option<&mut IterationCallback>,
+    ) -> Status {
+        match self.eval.values(&self.y, &mut self.g) {
+            Some(f) => self.f = f,
+            None => return Status::NumericalFailure,
+        }
+        self.theta = violation(&self.layout, &self.g);
+        if !self
+            .eval
+            .derivatives(&self.y, &mut self.grad, &mut self.jac_vals)
+        {
+            return Status::NumericalFailure;
+        }
+        self.layout.fill_rhs(&self.g, &self.y, self.qp.b_mut());
+        self.hessian.initialize_working_set(self.qp.constraints().1);
+        loop {
+            let kkt = self.kkt();
+            if kkt.satisfied(self.settings.tol) {
+                return Status::Solved;
+            }
+            if self.iterations >= self.settings.max_iter {
+                return Status::IterationLimit;
+            }
+            if interrupt.is_some_and(|flag| flag.load(Ordering::Relaxed)) {
+                return Status::Interrupted;
+            }
+            let info = IterationInfo {
+                iteration: self.iterations,
+                objective: self.f,
+                kkt,
+                penalty: self.penalty.nu(),
+                regularization: self.hessian.delta(),
+                augmentation: self.hessian.rho(),
+                step_length: self.step_length,
+            };
+            if let Some(callback) = callback.as_mut() {
+                if !callback(&info) {
+                    return Status::Interrupted;
+                }
+            }
+            if self.settings.verbose {
+                print_iteration(&info);
+            }
+            if let Err(status) = self.major_iteration() {
+                return status;
+            }
+            self.iterations += 1;
+        }
+    }
+
+    fn kkt(&mut self) -> KktResiduals {
+        let point = KktPoint {
+            y: &self.y,
+            g: &self.g,
+            grad: &self.grad,
+            jac: &self.jac_vals,
+            lambda: &self.lambda,
+            z_lo: &self.z_lo,
+            z_hi: &self.z_hi,
+        };
+        residuals(&self.layout, &self.jac, &point, &mut self.work)
+    }
+
+    /// One accepted step, or the status ending the solve.
+    fn major_iteration(&mut self) -> Result<(), Status> {
+        if let Some(values) = self.hessian.exact_values_mut() {
+            if !self.eval.hessian(&self.y, &self.lambda, values) {
+                return Err(Status::NumericalFailure);
+            }
+        }
+        self.qp.set_jacobian(&self.jac_vals);
+        let (a, p) = self.qp.hessian_parts();
+        if !self.hessian.fill(a, p) {
+            return Err(Status::NumericalFailure);
+        }
+        let mut force_elastic = false;
+        for attempt in 0..=self.settings.max_retries {
+            if attempt > 0 && !self.hessian.increase(self.qp.p_values_mut()) {
+                break;
+            }
+            match self.direction(force_elastic) {
+                Direction::Retry => force_elastic = true,
+                Direction::Infeasible => return Err(Status::Infeasible),
+                Direction::Step {
+                    slope,
+                    allowance,
+                    elastic,
+                    stalled,
+                } => {
+                    if self.line_search(slope, allowance, elastic)? {
+                        return self.track_stall(stalled);
+                    }
+                    if stalled {
+                        return Err(Status::Infeasible);
+                    }
+                    force_elastic = true;
+                }
+            }
+        }
+        Err(Status::NumericalFailure)
+    }
+
+    /// Counts consecutive accepted steps taken while the linearised violation could not be
+    /// reduced; once [`STALL_ITERATIONS`] of them pass without the violation falling by
+    /// [`STALL_PROGRESS`], the iterate is declared infeasible.
+    fn track_stall(&mut self, stalled: bool) -> Result<(), Status> {
+        if !stalled || self.theta <= (1.0 - STALL_PROGRESS) * self.stall_theta {
+            self.stalled_iterations = 0;
+            self.stall_theta = self.theta;
+            return Ok(());
+        }
+        self.stalled_iterations += 1;
+        if self.stalled_iterations >= STALL_ITERATIONS {
+            return Err(Status::Infeasible);
+        }
+        Ok(())
+    }
+
+    /// Solves the QP (elastic if it is infeasible or `force_elastic`), extracts the step and
+    /// multipliers and updates the penalty.
+    fn direction(&mut self, force_elastic: bool) -> Direction {
+        self.load_linearization(false);
+        let elastic = force_elastic
+            || match self.qp.solve() {
+                QpOutcome::Solved => false,
+                QpOutcome::Infeasible => true,
+                QpOutcome::Failed => return Direction::Retry,
+            };
+        let mut stalled = false;
+        if elastic {
+            match self.steer_elastic() {
+                Some(flag) => stalled = flag,
+                None => return Direction::Retry,
+            }
+        }
+        self.d.copy_from_slice(self.qp.step());
+        if stalled && is_negligible(&self.d, &self.y) {
+            return Direction::Infeasible;
+        }
+        self.z_rows.copy_from_slice(self.qp.duals());
+        self.s_rows.copy_from_slice(self.qp.slacks());
+        let (a, b) = self.qp.constraints();
+        self.hessian.correct_duals(a, &self.d, b, &mut self.z_rows);
+        self.layout.multipliers(
+            &self.z_rows,
+            &mut self.lambda_qp,
+            &mut self.z_lo_qp,
+            &mut self.z_hi_qp,
+        );
+        let grad_d = dot(&self.grad, &self.d);
+        self.jac.mul(&self.jac_vals, &self.d, &mut self.jd);
+        let theta_lin = linearized_violation(&self.layout, &self.g, &self.jd);
+        if elastic {
+            self.drop_relaxed_multipliers();
+        }
+        if !elastic {
+            let lambda_max = self.lambda_qp.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+            // Curvature of the unaugmented QP Hessian (N&W's sigma = 0 if not positive).
+            let dpd = (self.qp.curvature(&self.d)
+                - self
+                    .hessian
+                    .augmentation_curvature(self.qp.constraints().0, &self.d))
+            .max(0.0);
+            self.penalty
+                .update(grad_d, dpd, self.theta - theta_lin, lambda_max);
+        }
+        let nu = self.penalty.nu();
+        let slope = slope(grad_d, nu, self.theta, theta_lin);
+        let noise = QP_NOISE * self.settings.qp_tol * (1.0 + (self.f + nu * self.theta).abs() + nu);
+        if !slope.is_finite() || slope > noise {
+            return Direction::Retry;
+        }
+        Direction::Step {
+            slope: slope.min(0.0),
+            allowance: if slope > -noise { noise } else { 0.0 },
+            elastic,
+            stalled,
+        }
+    }
+
+    /// Elastic mode (Byrd, Nocedal & Waltz's steering rule): the reduction of the
+    /// linearised violation achievable at all is measured with the largest penalty; the
+    /// penalty is then raised by factors of 10 from its current value until the elastic
+    /// step achieves a fixed fraction of it. Leaves the chosen step in the QP. Returns
+    /// whether no reduction is achievable (stalled), `None` if a QP failed.
+    fn steer_elastic(&mut self) -> Option<bool> {
+        let nu_max = self.penalty.max();
+        let best = self.elastic_reduction(nu_max)?;
+        let stalled = best <= INFEASIBLE_REDUCTION * self.theta
+            && self.layout.max_violation(&self.g) > self.settings.tol;
+        let mut nu = self
+            .penalty
+            .nu()
+            .max(self.settings.penalty_init)
+            .min(nu_max);
+        if nu < nu_max {
+            loop {
+                let reduction = self.elastic_reduction(nu)?;
+                if stalled || reduction >= ELASTIC_SUFFICIENT_REDUCTION * best || nu >= nu_max {
+                    break;
+                }
+                nu = (ELASTIC_GROWTH * nu).min(nu_max);
+            }
+        }
+        self.penalty.raise_to(nu);
+        Some(stalled)
+    }
+
+    /// Solves the elastic QP with penalty `nu`; the reduction of the linearised violation
+    /// of its step, `None` if the QP failed.
+    fn elastic_reduction(&mut self, nu: f64) -> Option<f64> {
+        if self.qp.solve_elastic(nu) != QpOutcome::Solved {
+            return None;
+        }
+        self.jac.mul(&self.jac_vals, self.qp.step(), &mut self.jd);
+        Some(self.theta - linearized_violation(&self.layout, &self.g, &self.jd))
+    }
+
+    /// Zeroes the multipliers of the rows the elastic step leaves violated: they sit at the
+    /// penalty bound `nu` and carry no curvature information, but with a large `nu` their
+    /// Hessian terms (negative curvature for concave violations such as keep-out zones)
+    /// would force a huge regularisation and, in turn, an ever larger penalty.
+    fn drop_relaxed_multipliers(&mut self) {
+        let tol = RELAXED_TOL * self.settings.qp_tol;
+        for (i, l) in self.lambda_qp.iter_mut().enumerate() {
+            let v = self.g[i] + self.jd[i];
+            if self.layout.g_violation(i, v) > tol * (1.0 + v.abs()) {
+                *l = 0.0;
+            }
+        }
+    }
+
+    /// Writes `b` from the constraint values (`g`, or `c_soc` for a second-order
+    /// correction) and `q` from the gradient, with the augmentation term.
+    fn load_linearization(&mut self, soc: bool) {
+        let c = if soc { &self.c_soc } else { &self.g };
+        self.layout.fill_rhs(c, &self.y, self.qp.b_mut());
+        let (a, b, q) = self.qp.linear_parts();
+        q.copy_from_slice(&self.grad);
+        self.hessian.augment_q(a, b, q);
+    }
+
+    /// Backtracking on the merit function along `d`; accepts the step on success.
+    fn line_search(&mut self, slope: f64, allowance: f64, elastic: bool) -> Result<bool, Status> {
+        let start = Instant::now();
+        let nested = self.eval.elapsed + self.qp.elapsed;
+        let nu = self.penalty.nu();
+        let mut search = Backtracking::new(
+            self.f + nu * self.theta,
+            slope,
+            self.settings.armijo,
+            self.settings.min_step,
+            allowance,
+        );
+        let mut soc_pending = self.settings.second_order_correction && !elastic;
+        let accepted = loop {
+            let alpha = search.alpha();
+            let phi = self.trial(alpha, false);
+            if search.accepts(phi) {
+                break Some(alpha);
+            }
+            if soc_pending {
+                soc_pending = false;
+                if self.second_order_correction(&search) {
+                    break Some(alpha);
+                }
+            }
+            if !search.backtrack(phi) {
+                break None;
+            }
+        };
+        let inner = (self.eval.elapsed + self.qp.elapsed).saturating_sub(nested);
+        self.line_search_time += start.elapsed().saturating_sub(inner);
+        match accepted {
+            Some(alpha) => self.accept(alpha).map(|_| true),
+            None => Ok(false),
+        }
+    }
+
+    /// Evaluates the merit function at `y + alpha d` (or `y + d_soc`) into the trial
+    /// buffers; infinite if the point cannot be evaluated.
+    fn trial(&mut self, alpha: f64, soc: bool) -> f64 {
+        let step = if soc { &self.d_soc } else { &self.d };
+        for ((t, &y), &d) in self.y_trial.iter_mut().zip(&self.y).zip(step) {
+            *t = y + alpha * d;
+        }
+        self.layout.project(&mut self.y_trial);
+        match self.eval.values(&self.y_trial, &mut self.g_trial) {
+            Some(f) => {
+                self.f_trial = f;
+                self.theta_trial = violation(&self.layout, &self.g_trial);
+                f + self.penalty.nu() * self.theta_trial
+            }
+            None => f64::INFINITY,
+        }
+    }
+
+    /// After the full step was rejected: re-solves the QP with the constraint values at the
+    /// trial point, `g(y + d) + J (d_soc - d)` linearised, and tests `y + d_soc`. On
+    /// success the trial buffers hold the corrected point and `d` the corrected step.
+    fn second_order_correction(&mut self, search: &Backtracking) -> bool {
+        for ((c, &gt), &jd) in self.c_soc.iter_mut().zip(&self.g_trial).zip(&self.jd) {
+            *c = gt - jd;
+        }
+        self.load_linearization(true);
+        if self.qp.solve() != QpOutcome::Solved {
+            return false;
+        }
+        self.d_soc.copy_from_slice(self.qp.step());
+        let phi = self.trial(1.0, true);
+        if search.accepts(phi) {
+            self.d.copy_from_slice(&self.d_soc);
+            true
+        } else {
+            false
+        }
+    }
+
+    /// Moves to the trial point, steps the multipliers by `alpha`, evaluates the
+    /// derivatives there and updates the quasi-Newton matrix.
+    fn accept(&mut self, alpha: f64) -> Result<(), Status> {
+        std::mem::swap(&mut self.y, &mut self.y_trial);
+        std::mem::swap(&mut self.g, &mut self.g_trial);
+        self.f = self.f_trial;
+        self.theta = self.theta_trial;
+        self.step_length = alpha;
+        self.hessian.update_working_set(&self.z_rows, &self.s_rows);
+        for (v, &t) in self
+            .lambda
+            .iter_mut()
+            .chain(self.z_lo.iter_mut())
+            .chain(self.z_hi.iter_mut())
+            .zip(
+                self.lambda_qp
+                    .iter()
+                    .chain(&self.z_lo_qp)
+                    .chain(&self.z_hi_qp),
+            )
+        {
+            *v += alpha * (t - *v);
+        }
+        let quasi_newton = self.hessian.is_quasi_newton();
+        if quasi_newton {
+            self.work.copy_from_slice(&self.grad);
+            self.jac
+                .add_mul_transpose(&self.jac_vals, &self.lambda, &mut self.work);
+        }
+        if !self
+            .eval
+            .derivatives(&self.y, &mut self.grad, &mut self.jac_vals)
+        {
+            return Err(Status::NumericalFailure);
+        }
+        if quasi_newton {
+            for i in 0..self.y.len() {
+                self.s[i] = self.y[i] - self.y_trial[i];
+                self.work[i] = self.grad[i] - self.work[i];
+            }
+            self.jac
+                .add_mul_transpose(&self.jac_vals, &self.lambda, &mut self.work);
+            self.hessian.update(&self.s, &self.work);
+        }
+        Ok(())
+    }
+
+    fn finish(mut self, status: Status, start: Instant) -> SqpResult {
+        let kkt = self.kkt();
+        let evaluation = self.eval.elapsed;
+        let qp = self.qp.elapsed;
+        let line_search = self.line_search_time;
+        let other = start
+            .elapsed()
+            .saturating_sub(evaluation + qp + line_search);
+        SqpResult {
+            status,
+            y: self.y,
+            lambda: self.lambda,
+            z_lo: self.z_lo,
+            z_hi: self.z_hi,
+            objective: self.f,
+            kkt,
+            stats: SolveStats {
+                iterations: self.iterations,
+                qp_iterations: self.qp.iterations,
+                qp_solves: self.qp.solves,
+                time: TimeBreakdown {
+                    evaluation,
+                    qp,
+                    line_search,
+                    other,
+                },
+            },
+        }
+    }
+}
+
+fn print_iteration(info: &IterationInfo) {
+    if info.iteration.is_multiple_of(20) {
+        println!(
+            "{:>5} {:>15} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+            "iter", "objective", "inf_pr", "inf_du", "compl", "penalty", "rho", "delta", "alpha"
+        );
+    }
+    println!(
+        "{:>5} {:>15.8e} {:>9.2e} {:>9.2e} {:>9.2e} {:>9.2e} {:>9.2e} {:>9.2e} {:>9.2e}",
+        info.iteration,
+        info.objective,
+        info.kkt.primal_infeasibility,
+        info.kkt.dual_infeasibility,
+        info.kkt.complementarity,
+        info.penalty,
+        info.augmentation,
+        info.regularization,
+        info.step_length
+    );
+}

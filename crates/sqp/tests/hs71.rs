@@ -1,0 +1,87 @@
+//! Hock-Schittkowski 71 with every Hessian option.
+
+mod common;
+
+use common::Hs71;
+use rusttraj_sqp::{SqpResult, SqpSettings, SqpSolver, Status};
+
+fn solve(options: &[(&str, &str)]) -> SqpResult {
+    let mut settings = SqpSettings::default();
+    for &(name, value) in options {
+        settings.set_option(name, value.into()).unwrap();
+    }
+    let mut nlp = Hs71::new();
+    SqpSolver::new(settings)
+        .unwrap()
+        .solve(&mut nlp, &Hs71::START)
+        .unwrap()
+}
+
+fn check(r: &SqpResult) {
+    assert_eq!(r.status, Status::Solved, "{r:?}");
+    let rel = (r.objective - Hs71::F_STAR).abs() / Hs71::F_STAR;
+    assert!(
+        rel <= 1e-6,
+        "objective {} (relative error {rel})",
+        r.objective
+    );
+    for (a, e) in r.y.iter().zip(Hs71::X_STAR) {
+        assert!((a - e).abs() <= 1e-5, "y = {:?}", r.y);
+    }
+    let (primal, dual, compl, sign) = common::kkt_check(&mut Hs71::new(), r);
+    assert!(primal <= 1e-6, "primal infeasibility {primal}");
+    assert!(dual <= 1e-6, "dual infeasibility {dual}");
+    assert!(compl <= 1e-6, "complementarity {compl}");
+    assert_eq!(sign, 0.0);
+    assert!(r.kkt.satisfied(1e-6));
+    // IPOPT's multipliers for HS71.
+    assert!(
+        (r.lambda[0] + 0.552_293_66).abs() <= 1e-5,
+        "lambda = {:?}",
+        r.lambda
+    );
+    assert!(
+        (r.lambda[1] - 0.161_468_56).abs() <= 1e-5,
+        "lambda = {:?}",
+        r.lambda
+    );
+    assert!(
+        (r.z_lo[0] - 1.087_871_21).abs() <= 1e-5,
+        "z_lo = {:?}",
+        r.z_lo
+    );
+}
+
+#[test]
+fn hs71_default_exact_hessian_augmented() {
+    let r = solve(&[]);
+    check(&r);
+    // The augmented convexification recovers the Newton-SQP step: few iterations.
+    assert!(
+        r.stats.iterations <= 15,
+        "{} iterations",
+        r.stats.iterations
+    );
+    println!("augmented: {} iterations", r.stats.iterations);
+}
+
+#[test]
+fn hs71_exact_hessian_inertia_regularization() {
+    let r = solve(&[("convexification", "inertia")]);
+    check(&r);
+    println!("inertia: {} iterations", r.stats.iterations);
+}
+
+#[test]
+fn hs71_exact_hessian_gershgorin() {
+    let r = solve(&[("convexification", "gershgorin")]);
+    check(&r);
+    println!("gershgorin: {} iterations", r.stats.iterations);
+}
+
+#[test]
+fn hs71_bfgs() {
+    let r = solve(&[("hessian", "bfgs")]);
+    check(&r);
+    println!("bfgs: {} iterations", r.stats.iterations);
+}
