@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import signal
+import sys
 
 import numpy as np
 
@@ -75,11 +77,100 @@ def _solve(args: argparse.Namespace) -> int:
 
 
 def _bench_solvers(args: argparse.Namespace) -> int:
-    from .bench import format_table, solver_table
+    from .benchmark.solvers import format_table, solver_table
 
     rows = solver_table(solvers=args.solvers, nodes=args.nodes, repeats=args.repeats)
     print(format_table(rows))
     return 0
+
+
+def _fail(message: str) -> int:
+    print(f"rusttraj: error: {message}", file=sys.stderr)
+    return 2
+
+
+def _terminate(_signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def _print_plan(rows: list[tuple[str, int, int]]) -> None:
+    for name, total, stored in rows:
+        print(f"{name:24s} {total:5d} runs, {stored:5d} stored, {total - stored:5d} to run")
+    print(f"{'total':24s} {sum(r[1] for r in rows):5d} runs")
+
+
+def _bench_study(args: argparse.Namespace) -> int:
+    from .benchmark import SpecError, StoreError, load_spec, plan, presets, run_study, write_report
+
+    signal.signal(signal.SIGTERM, _terminate)
+    try:
+        spec = load_spec(args.spec) if args.suite == "run" else presets.PRESETS[args.suite]()
+        if args.dry_run:
+            _print_plan(plan(spec, args.out, args.repeats))
+            return 0
+        result = run_study(spec, args.out, args.jobs, args.scheduler, args.repeats)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted; finished runs are in {args.out}: re-run to resume", file=sys.stderr)
+        return 130
+    except (SpecError, StoreError, RuntimeError) as exc:
+        return _fail(str(exc))
+    print(
+        f"{spec.name}: {result.planned} runs, {result.skipped} already stored, "
+        f"{result.executed} run now ({result.failed} failed) in {result.wall_time:.1f} s; "
+        f"store {result.directory / 'results.sqlite'}"
+    )
+    if not args.no_report:
+        md, page = write_report(args.out)
+        print(f"report {md} and {page}")
+    return 0
+
+
+def _bench_peers(args: argparse.Namespace) -> int:
+    from .benchmark import peers
+
+    if not peers.available():
+        return _fail(peers.INSTALL_HINT)
+    rows = peers.compare(
+        tasks=args.tasks, scheme=args.scheme, nodes=args.nodes, repeats=args.repeats
+    )
+    print(peers.format_table(rows))
+    return 0 if all(r["same_objective"] for r in rows) else 1
+
+
+def _report(args: argparse.Namespace) -> int:
+    from .benchmark import StoreError, write_report
+
+    try:
+        md, page = write_report(args.dir)
+    except StoreError as exc:
+        return _fail(str(exc))
+    print(f"report {md} and {page}")
+    return 0
+
+
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text}")
+    return value
+
+
+def _study_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--out", required=True, metavar="DIR", help="study directory (store, figures, report)"
+    )
+    p.add_argument("--jobs", type=_positive, help="worker processes (default: all cores)")
+    p.add_argument(
+        "--repeats",
+        type=_positive,
+        help="timed solves per run after the warm-up (default: as the spec says)",
+    )
+    p.add_argument(
+        "--scheduler", metavar="ADDRESS", help="run on this dask.distributed scheduler instead"
+    )
+    p.add_argument("--no-report", action="store_true", help="do not build the report afterwards")
+    p.add_argument("--dry-run", action="store_true", help="print the runs per experiment and exit")
+    p.set_defaults(func=_bench_study)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -105,8 +196,24 @@ def build_parser() -> argparse.ArgumentParser:
         "--plot", metavar="DIR", help="stabilise with TVLQR, simulate, and save figures to DIR"
     )
     solve.set_defaults(func=_solve)
-    bench = sub.add_parser("bench", help="benchmarks")
+    bench = sub.add_parser(
+        "bench", help="benchmark studies (paper, quick, run SPEC), solver timings and peers"
+    )
     bench_sub = bench.add_subparsers(dest="suite", required=True)
+    paper = bench_sub.add_parser("paper", help="the paper's full study (about 270 runs)")
+    _study_arguments(paper)
+    quick = bench_sub.add_parser("quick", help="a small subset of the study (1-2 minutes)")
+    _study_arguments(quick)
+    from .benchmark import spec as spec_format
+
+    run = bench_sub.add_parser(
+        "run",
+        help="a sweep from a TOML spec",
+        description=spec_format.__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    run.add_argument("spec", metavar="SPEC.toml", help="the sweep: experiments as [[experiment]]")
+    _study_arguments(run)
     solvers = bench_sub.add_parser(
         "solvers", help="median solve times of the paper's ballbot tasks, N = 100, linear init"
     )
@@ -114,6 +221,21 @@ def build_parser() -> argparse.ArgumentParser:
     solvers.add_argument("--nodes", type=int, default=100)
     solvers.add_argument("--repeats", type=int, default=3)
     solvers.set_defaults(func=_bench_solvers)
+    peers = bench_sub.add_parser(
+        "peers", help="the same ballbot NLP in CasADi vs rusttraj (needs rusttraj[peers])"
+    )
+    peers.add_argument(
+        "--tasks", nargs="+", default=["goto", "one_obstacle", "two_obstacles"], metavar="TASK"
+    )
+    peers.add_argument(
+        "--scheme", default="hermite_simpson", choices=["euler", "trapezoidal", "hermite_simpson"]
+    )
+    peers.add_argument("--nodes", type=int, default=100)
+    peers.add_argument("--repeats", type=int, default=3)
+    peers.set_defaults(func=_bench_peers)
+    report = sub.add_parser("report", help="rebuild figures and report of a study directory")
+    report.add_argument("dir", metavar="DIR")
+    report.set_defaults(func=_report)
     return parser
 
 

@@ -1,4 +1,4 @@
-"""Solver benchmarks: medians of repeated solves from the same initial guess."""
+"""`rusttraj bench solvers`: median solve times of the ballbot tasks, one process, no store."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import statistics
 from collections.abc import Iterable
 from typing import Any
 
-from .solve import solve
-from .tasks import by_name
+from ..solve import solve
+from ..tasks import by_name
 
 DEFAULT_CASES = [
     ("ballbot/goto", "hermite_simpson"),
