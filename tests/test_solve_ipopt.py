@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import rusttraj as rt
+from rusttraj.benchmark.metrics import passes
 
 # Pinned observations (IPOPT 3.14 via cyipopt-wheels, MUMPS): (iterations, objective).
 # Iteration counts are kept in a band; objectives to 1e-6 relative.
@@ -14,18 +15,6 @@ PINNED = {
     ("one_obstacle", "hermite_simpson"): (32, 54.0061),
     ("two_obstacles", "hermite_simpson"): (24, 63.0362),
 }
-
-
-def passes(sol):
-    """Which side each obstacle is passed on (ballbot.md 6.8): 'R' or 'L' per obstacle."""
-    pos = sol.problem.model.position(sol.x)
-    letters = ""
-    for cx, cy, _ in sol.problem.obstacles:
-        k = int(np.argmin(np.hypot(pos[:, 0] - cx, pos[:, 1] - cy)))
-        d = pos[min(k + 1, sol.nodes - 1)] - pos[max(k - 1, 0)]
-        cross = d[0] * (cy - pos[k, 1]) - d[1] * (cx - pos[k, 0])
-        letters += "R" if cross > 0 else "L"
-    return letters
 
 
 def kkt_residual(sol):

@@ -48,13 +48,12 @@ struct Scratch {
     vz: Vec<f64>,
     vw: Vec<f64>,
     lam_neg: Vec<f64>,
-    /// The `y` that `f`/`jac` (and the midpoints) were last evaluated at, and how far:
-    /// solvers evaluate the objective, constraints and both derivatives at the same point,
-    /// so the node evaluations are reused until `y` changes.
-    nodes_at: Vec<f64>,
-    nodes_level: Level,
-    mid_at: Vec<f64>,
-    mid_level: Level,
+    /// Which point the node values `f`/`jac` hold: solvers evaluate the objective, the
+    /// constraints and both derivatives at the same point, so they are reused until `y`
+    /// changes.
+    nodes_at: PointCache,
+    /// Which point the midpoint values hold.
+    mid_at: PointCache,
 }
 
 /// How much of a point's evaluation the scratch space holds.
@@ -64,6 +63,37 @@ enum Level {
     Nothing,
     Values,
     Jacobians,
+}
+
+impl Level {
+    fn needed(with_jac: bool) -> Level {
+        if with_jac {
+            Level::Jacobians
+        } else {
+            Level::Values
+        }
+    }
+}
+
+/// The point some scratch values were computed at, and how far.
+#[derive(Debug, Clone, Default)]
+struct PointCache {
+    at: Vec<f64>,
+    level: Level,
+}
+
+impl PointCache {
+    /// Whether the values for `y` are held to at least `need`.
+    fn holds(&self, y: &[f64], need: Level) -> bool {
+        self.level >= need && self.at == y
+    }
+
+    /// Records that the values for `y` now hold `level`.
+    fn record(&mut self, y: &[f64], level: Level) {
+        self.at.clear();
+        self.at.extend_from_slice(y);
+        self.level = level;
+    }
 }
 
 /// A [`Problem`] transcribed with a [`Scheme`] on `N` nodes: an [`Nlp`].
@@ -152,10 +182,8 @@ impl Transcription {
                 vz: vec![0.0; nz],
                 vw: vec![0.0; w],
                 lam_neg: vec![0.0; nx],
-                nodes_at: vec![f64::NAN; n],
-                nodes_level: Level::Nothing,
-                mid_at: vec![f64::NAN; n],
-                mid_level: Level::Nothing,
+                nodes_at: PointCache::default(),
+                mid_at: PointCache::default(),
             },
             problem,
         };
@@ -435,12 +463,8 @@ impl Transcription {
 
     /// Node `f` (and Jacobians) into the scratch space, unless already there for this `y`.
     fn eval_nodes(&mut self, y: &[f64], with_jac: bool) {
-        let need = if with_jac {
-            Level::Jacobians
-        } else {
-            Level::Values
-        };
-        if self.scratch.nodes_level >= need && self.scratch.nodes_at == y {
+        let need = Level::needed(with_jac);
+        if self.scratch.nodes_at.holds(y, need) {
             return;
         }
         let (nx, nz) = (self.nx, self.nz);
@@ -455,19 +479,14 @@ impl Transcription {
                 model.f(&z[..nx], &z[nx..], f);
             }
         }
-        self.scratch.nodes_at.copy_from_slice(y);
-        self.scratch.nodes_level = need;
+        self.scratch.nodes_at.record(y, need);
     }
 
     /// Hermite-Simpson midpoints, their `f` (and Jacobians), unless already there for this
     /// `y`; needs `eval_nodes` at the same `y` first.
     fn eval_midpoints(&mut self, y: &[f64], with_jac: bool) {
-        let need = if with_jac {
-            Level::Jacobians
-        } else {
-            Level::Values
-        };
-        if self.scratch.mid_level >= need && self.scratch.mid_at == y {
+        let need = Level::needed(with_jac);
+        if self.scratch.mid_at.holds(y, need) {
             return;
         }
         let (nx, nz) = (self.nx, self.nz);
@@ -492,8 +511,7 @@ impl Transcription {
                 model.f(&zc[..nx], &zc[nx..], fc);
             }
         }
-        s.mid_at.copy_from_slice(y);
-        s.mid_level = need;
+        s.mid_at.record(y, need);
     }
 
     /// Quadrature weight of node `k` (times `dT`) and of the midpoints, per scheme.
