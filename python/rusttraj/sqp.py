@@ -38,6 +38,8 @@ def solve_sqp(
         "stats": {
             "qp_iterations": int(r["qp_iterations"]),
             "qp_solves": int(r["qp_solves"]),
+            "qp_warm_solves": int(r["qp_warm_solves"]),
+            "qp_factorizations": int(r["qp_factorizations"]),
             "primal_infeasibility": float(r["primal_infeasibility"]),
             "dual_infeasibility": float(r["dual_infeasibility"]),
             "complementarity": float(r["complementarity"]),

@@ -75,6 +75,8 @@ pub fn solve_sqp<'py>(
     out.set_item("iterations", result.stats.iterations)?;
     out.set_item("qp_iterations", result.stats.qp_iterations)?;
     out.set_item("qp_solves", result.stats.qp_solves)?;
+    out.set_item("qp_warm_solves", result.stats.qp_warm_solves)?;
+    out.set_item("qp_factorizations", result.stats.qp_factorizations)?;
     let t = result.stats.time;
     out.set_item("time_evaluation", t.evaluation.as_secs_f64())?;
     out.set_item("time_qp", t.qp.as_secs_f64())?;

@@ -20,6 +20,7 @@
 //! # Ok(()) }
 //! ```
 
+mod active_set;
 mod augment;
 mod bfgs;
 mod convexify;

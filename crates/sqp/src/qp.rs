@@ -12,7 +12,9 @@
 //! `(1/nu)(1/2 d'Pd + q'd) + sum t`: the l1-penalty QP scaled by `1/nu` so that large
 //! penalties stay well conditioned. It is always feasible (take `d = 0`).
 
+use crate::active_set::{ActiveSetQp, QpData, QpSolution};
 use crate::layout::Layout;
+use crate::settings::SqpSettings;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -55,6 +57,10 @@ pub(crate) struct QpSubproblem {
     slacks: Vec<(usize, f64)>,
     settings: DefaultSettings<f64>,
     solver: Option<DefaultSolver<f64>>,
+    /// The warm-started solve on the predicted active set, if enabled.
+    active_set: Option<ActiveSetQp>,
+    active_set_changes: usize,
+    qp_tol: f64,
     elastic: Option<Elastic>,
     /// The last solution's step `d`.
     d: Vec<f64>,
@@ -70,6 +76,19 @@ pub(crate) struct QpSubproblem {
     pub solves: usize,
 }
 
+/// Counts of how the QPs were solved.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct QpCounts {
+    /// Clarabel iterations summed over all solves.
+    pub clarabel_iterations: usize,
+    /// All QP solves.
+    pub solves: usize,
+    /// QPs solved on the predicted active set, without Clarabel.
+    pub warm_solves: usize,
+    /// `LDL'` factorisations of the active-set KKT system.
+    pub factorizations: usize,
+}
+
 impl QpSubproblem {
     /// Builds the QP from the layout, the upper-triangular pattern of `P` (`colptr`,
     /// `rowval`) and the constraint matrix from [`constraint_matrix`].
@@ -78,9 +97,10 @@ impl QpSubproblem {
         p_colptr: Vec<usize>,
         p_rowval: Vec<usize>,
         (a, jac_slots): (CscMatrix<f64>, Vec<(usize, usize, f64)>),
-        qp_tol: f64,
-        qp_max_iter: u32,
+        options: &SqpSettings,
     ) -> Self {
+        let qp_tol = options.qp_tol;
+        let qp_max_iter = u32::try_from(options.qp_max_iter).unwrap_or(u32::MAX);
         let n = layout.n();
         let n_rows = layout.n_rows;
         let p_nnz = p_rowval.len();
@@ -109,10 +129,16 @@ impl QpSubproblem {
             ..DefaultSettings::default()
         };
 
+        let active_set = options
+            .qp_warm_start
+            .then(|| ActiveSetQp::new(&p, &a, layout.n_eq));
         Self {
             n,
             n_eq: layout.n_eq,
             n_rows,
+            active_set,
+            active_set_changes: options.qp_active_set_changes,
+            qp_tol,
             p,
             a,
             q: vec![0.0; n],
@@ -134,11 +160,13 @@ impl QpSubproblem {
 
     /// Values of `P`, in the order of the pattern given at construction.
     pub(crate) fn p_values_mut(&mut self) -> &mut [f64] {
+        self.invalidate();
         &mut self.p.nzval
     }
 
     /// The values of `A`, with those of `P` to be written.
     pub(crate) fn hessian_parts(&mut self) -> (&[f64], &mut [f64]) {
+        self.invalidate();
         (&self.a.nzval, &mut self.p.nzval)
     }
 
@@ -159,6 +187,7 @@ impl QpSubproblem {
 
     /// Writes the Jacobian values (COO order of the structure) into `A`.
     pub(crate) fn set_jacobian(&mut self, jac: &[f64]) {
+        self.invalidate();
         for &(_, pos, _) in &self.jac_slots {
             self.a.nzval[pos] = 0.0;
         }
@@ -195,9 +224,47 @@ impl QpSubproblem {
         &self.s
     }
 
-    /// Solves the plain QP.
+    fn invalidate(&mut self) {
+        if let Some(active_set) = self.active_set.as_mut() {
+            active_set.invalidate();
+        }
+    }
+
+    /// How the QPs were solved so far.
+    pub(crate) fn counts(&self) -> QpCounts {
+        let (warm_solves, factorizations) = self
+            .active_set
+            .as_ref()
+            .map_or((0, 0), |s| (s.solves, s.factorizations));
+        QpCounts {
+            clarabel_iterations: self.iterations,
+            solves: self.solves,
+            warm_solves,
+            factorizations,
+        }
+    }
+
+    /// Solves the plain QP: on the predicted active set if that succeeds, else with
+    /// Clarabel. Either way the solution's active set becomes the next prediction.
     pub(crate) fn solve(&mut self) -> QpOutcome {
         let start = Instant::now();
+        if let Some(active_set) = self.active_set.as_mut() {
+            let data = QpData {
+                p: &self.p,
+                a: &self.a,
+                q: &self.q,
+                b: &self.b,
+            };
+            let mut out = QpSolution {
+                d: &mut self.d,
+                z: &mut self.z,
+                s: &mut self.s,
+            };
+            if active_set.solve(&data, &mut out, self.active_set_changes, self.qp_tol) {
+                active_set.predict(&self.z, &self.s);
+                return self.finish(start, 0, QpOutcome::Solved);
+            }
+        }
         let (outcome, iters) = run(
             &mut self.solver,
             &self.p,
@@ -214,6 +281,9 @@ impl QpSubproblem {
                 self.z.copy_from_slice(&sol.z[..self.n_rows]);
                 self.s.copy_from_slice(&sol.s[..self.n_rows]);
             }
+            if let Some(active_set) = self.active_set.as_mut() {
+                active_set.predict(&self.z, &self.s);
+            }
         }
         self.finish(start, iters, outcome)
     }
@@ -222,6 +292,10 @@ impl QpSubproblem {
     /// by `nu` in magnitude for the constraint rows).
     pub(crate) fn solve_elastic(&mut self, nu: f64) -> QpOutcome {
         let start = Instant::now();
+        // The elastic step relaxes rows: its active set predicts nothing about the next QP.
+        if let Some(active_set) = self.active_set.as_mut() {
+            active_set.forget();
+        }
         let (n, n_rows) = (self.n, self.n_rows);
         if self.elastic.is_none() {
             self.elastic = Some(self.build_elastic());

@@ -69,6 +69,10 @@ pub struct SolveStats {
     pub qp_iterations: usize,
     /// Number of QP solves (retries, elastic QPs and second-order corrections included).
     pub qp_solves: usize,
+    /// QP solves done on the predicted active set without Clarabel (of `qp_solves`).
+    pub qp_warm_solves: usize,
+    /// Sparse `LDL'` factorisations of the active-set KKT system.
+    pub qp_factorizations: usize,
     /// Wall-time breakdown.
     pub time: TimeBreakdown,
 }

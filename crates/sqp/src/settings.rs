@@ -158,6 +158,14 @@ pub struct SqpSettings {
     pub qp_tol: f64,
     /// Clarabel iteration limit per QP. Default 200.
     pub qp_max_iter: usize,
+    /// Solve each QP first on the active set predicted by the previous one (one sparse
+    /// `LDL'` factorisation of the equality-constrained KKT system, checked against the
+    /// QP's optimality conditions), falling back to Clarabel when the prediction and its
+    /// corrections fail. Default true.
+    pub qp_warm_start: bool,
+    /// Corrections of the predicted active set (primal-dual active-set rule: add violated
+    /// rows, drop negative multipliers) tried before falling back to Clarabel. Default 5.
+    pub qp_active_set_changes: usize,
     /// Number of times a major iteration may increase the regularisation and re-solve its
     /// QP (after a QP failure, a non-descent step or a failed line search). Default 10.
     pub max_retries: usize,
@@ -187,6 +195,8 @@ impl Default for SqpSettings {
             penalty_max: 1e8,
             qp_tol: 1e-9,
             qp_max_iter: 200,
+            qp_warm_start: true,
+            qp_active_set_changes: 5,
             max_retries: 10,
             verbose: false,
         }
@@ -232,6 +242,8 @@ impl SqpSettings {
         "penalty_max",
         "qp_tol",
         "qp_max_iter",
+        "qp_warm_start",
+        "qp_active_set_changes",
         "max_retries",
         "verbose",
     ];
@@ -394,6 +406,10 @@ impl SqpSettings {
             "penalty_max" => next.penalty_max = as_float(name, &value, allowed::PENALTY_MAX)?,
             "qp_tol" => next.qp_tol = as_float(name, &value, allowed::POSITIVE)?,
             "qp_max_iter" => next.qp_max_iter = as_count(name, &value, allowed::POSITIVE_COUNT)?,
+            "qp_warm_start" => next.qp_warm_start = as_bool(name, &value, allowed::BOOL)?,
+            "qp_active_set_changes" => {
+                next.qp_active_set_changes = as_count(name, &value, allowed::COUNT)?
+            }
             "max_retries" => next.max_retries = as_count(name, &value, allowed::COUNT)?,
             "verbose" => next.verbose = as_bool(name, &value, allowed::BOOL)?,
             _ => unreachable!("every name in OPTION_NAMES has an arm"),

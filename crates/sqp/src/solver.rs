@@ -203,14 +203,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             HessianModel::new(settings, h_rows, h_cols, &constraint_matrix.0, layout.n_eq)?;
         let (p_colptr, p_rowval) = hessian.pattern();
         let n_rows = layout.n_rows;
-        let qp = QpSubproblem::new(
-            &layout,
-            p_colptr,
-            p_rowval,
-            constraint_matrix,
-            settings.qp_tol,
-            u32::try_from(settings.qp_max_iter).unwrap_or(u32::MAX),
-        );
+        let qp = QpSubproblem::new(&layout, p_colptr, p_rowval, constraint_matrix, settings);
         let mut y = y0.to_vec();
         layout.project(&mut y);
         let nnz = jac.rows.len();
@@ -628,6 +621,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         let evaluation = self.eval.elapsed;
         let qp = self.qp.elapsed;
         let line_search = self.line_search_time;
+        let counts = self.qp.counts();
         let other = start
             .elapsed()
             .saturating_sub(evaluation + qp + line_search);
@@ -641,8 +635,10 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             kkt,
             stats: SolveStats {
                 iterations: self.iterations,
-                qp_iterations: self.qp.iterations,
-                qp_solves: self.qp.solves,
+                qp_iterations: counts.clarabel_iterations,
+                qp_solves: counts.solves,
+                qp_warm_solves: counts.warm_solves,
+                qp_factorizations: counts.factorizations,
                 time: TimeBreakdown {
                     evaluation,
                     qp,

@@ -85,3 +85,27 @@ fn hs71_bfgs() {
     check(&r);
     println!("bfgs: {} iterations", r.stats.iterations);
 }
+
+#[test]
+fn hs71_warm_started_qps_follow_the_same_path_as_clarabel_alone() {
+    let mut settings = SqpSettings::default();
+    settings.set_option("qp_warm_start", false.into()).unwrap();
+    let cold = SqpSolver::new(settings)
+        .unwrap()
+        .solve(&mut Hs71::new(), &Hs71::START)
+        .unwrap();
+    let warm = solve(&[]);
+    check(&cold);
+    check(&warm);
+    assert_eq!(cold.stats.qp_warm_solves, 0);
+    assert!(
+        warm.stats.qp_warm_solves >= warm.stats.iterations / 2,
+        "{:?}",
+        warm.stats
+    );
+    assert!(warm.stats.qp_iterations < cold.stats.qp_iterations);
+    assert_eq!(warm.stats.iterations, cold.stats.iterations);
+    for (a, b) in warm.y.iter().zip(&cold.y) {
+        assert!((a - b).abs() <= 1e-7, "{:?} vs {:?}", warm.y, cold.y);
+    }
+}

@@ -1,0 +1,587 @@
+//! Warm-started QP solves on a predicted active set.
+//!
+//! Between consecutive SQP iterations the active set of the QP subproblem rarely changes,
+//! and not at all near a solution. Given a working set `W` (the equality rows and the
+//! inequality rows active in the previous QP), the QP
+//! `min 1/2 d'Pd + q'd  s.t.  A d + s = b, s in K` reduces to the equality-constrained QP
+//! `min 1/2 d'Pd + q'd  s.t.  a_r d = b_r (r in W)`, whose KKT system
+//!
+//! ```text
+//! [ P    A_W' ] [ d   ]   [ -q  ]
+//! [ A_W  0    ] [ z_W ] = [ b_W ]
+//! ```
+//!
+//! costs one sparse `LDL'` factorisation (Clarabel's QDLDL with an AMD ordering): the work
+//! of a single interior-point iteration. Its solution is the QP's solution exactly when it
+//! satisfies the KKT conditions of the convex QP: the rows outside `W` hold
+//! (`s_r = b_r - a_r d >= 0`) and the inequality rows in `W` have `z_r >= 0`. Otherwise the
+//! working set is corrected by the primal-dual active-set rule (add the violated rows, drop
+//! the rows with negative multipliers) a few times before the caller falls back to the
+//! interior-point solve.
+//!
+//! The KKT matrix holds every row with a fixed pattern: a row outside `W` has its entries
+//! set to zero and its diagonal to -1, which decouples `z_r = 0`. Changing `W` therefore
+//! changes values only, and the symbolic analysis is done once. The factorised matrix is
+//! regularised (`+eps` on the `P` block, `-eps` on the rows of `W`); iterative refinement
+//! against the unregularised system removes the perturbation.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettings};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+/// Static regularisation of the factorised KKT matrix.
+const STATIC_REG: f64 = 1e-8;
+/// Iterative-refinement steps allowed per solve.
+const MAX_REFINEMENT: usize = 8;
+/// Refinement stops once the residual is below this, relative to the right-hand side.
+const REFINEMENT_TOL: f64 = 1e-13;
+/// A solve whose final relative residual exceeds this is rejected (singular `A_W`).
+const RESIDUAL_LIMIT: f64 = 1e-9;
+
+/// The QP data the active-set solve reads, borrowed from the QP subproblem.
+pub(crate) struct QpData<'a> {
+    /// Upper triangle of `P`.
+    pub p: &'a CscMatrix<f64>,
+    /// Constraint matrix.
+    pub a: &'a CscMatrix<f64>,
+    /// Linear cost.
+    pub q: &'a [f64],
+    /// Right-hand side.
+    pub b: &'a [f64],
+}
+
+/// The solution of a QP found by the active-set solve.
+pub(crate) struct QpSolution<'a> {
+    /// Step.
+    pub d: &'a mut [f64],
+    /// Duals of the rows (zero outside the active set).
+    pub z: &'a mut [f64],
+    /// Slacks `b - A d` of the rows (zero on the active set).
+    pub s: &'a mut [f64],
+}
+
+/// The KKT matrix over all rows, its factorisation and the working set it was built for.
+pub(crate) struct ActiveSetQp {
+    n: usize,
+    n_eq: usize,
+    n_rows: usize,
+    kkt: CscMatrix<f64>,
+    /// Position in `kkt.nzval` of each entry of `P.nzval`.
+    p_map: Vec<usize>,
+    /// Whether each entry of `P.nzval` is on the diagonal.
+    p_diag: Vec<bool>,
+    /// Position in `kkt.nzval` of each entry of `A.nzval`.
+    a_map: Vec<usize>,
+    /// Position in `kkt.nzval` of the diagonal entry of each row.
+    row_diag: Vec<usize>,
+    /// All positions of `kkt.nzval`, for QDLDL's value update.
+    all: Vec<usize>,
+    factor: Option<QDLDLFactorisation<f64>>,
+    /// Whether `factor` holds the current `P`, `A` and `working`.
+    fresh: bool,
+    /// The working set of the factorisation.
+    working: Vec<bool>,
+    /// The predicted active set for the next solve, if any.
+    predicted: Option<Vec<bool>>,
+    rhs: Vec<f64>,
+    x: Vec<f64>,
+    residual: Vec<f64>,
+    /// Factorisations performed.
+    pub factorizations: usize,
+    /// QPs solved.
+    pub solves: usize,
+}
+
+impl ActiveSetQp {
+    /// The KKT pattern for `P` (upper triangle, with its diagonal) and `A` with `n_eq`
+    /// leading equality rows.
+    pub(crate) fn new(p: &CscMatrix<f64>, a: &CscMatrix<f64>, n_eq: usize) -> Self {
+        let (n, n_rows) = (a.n, a.m);
+        // Rows of A as lists of (column, position in A.nzval), columns ascending.
+        let mut by_row: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n_rows];
+        for col in 0..n {
+            for k in a.colptr[col]..a.colptr[col + 1] {
+                by_row[a.rowval[k]].push((col, k));
+            }
+        }
+        let dim = n + n_rows;
+        let mut colptr = Vec::with_capacity(dim + 1);
+        let mut rowval = Vec::with_capacity(p.rowval.len() + a.rowval.len() + n_rows);
+        let mut p_map = vec![0; p.rowval.len()];
+        let mut p_diag = vec![false; p.rowval.len()];
+        colptr.push(0);
+        for col in 0..n {
+            for k in p.colptr[col]..p.colptr[col + 1] {
+                p_map[k] = rowval.len();
+                p_diag[k] = p.rowval[k] == col;
+                rowval.push(p.rowval[k]);
+            }
+            colptr.push(rowval.len());
+        }
+        let mut a_map = vec![0; a.rowval.len()];
+        let mut row_diag = vec![0; n_rows];
+        for (r, entries) in by_row.iter().enumerate() {
+            for &(col, k) in entries {
+                a_map[k] = rowval.len();
+                rowval.push(col);
+            }
+            row_diag[r] = rowval.len();
+            rowval.push(n + r);
+            colptr.push(rowval.len());
+        }
+        let nnz = rowval.len();
+        Self {
+            n,
+            n_eq,
+            n_rows,
+            kkt: CscMatrix::new(dim, dim, colptr, rowval, vec![0.0; nnz]),
+            p_map,
+            p_diag,
+            a_map,
+            row_diag,
+            all: (0..nnz).collect(),
+            factor: None,
+            fresh: false,
+            working: vec![false; n_rows],
+            predicted: None,
+            rhs: vec![0.0; dim],
+            x: vec![0.0; dim],
+            residual: vec![0.0; dim],
+            factorizations: 0,
+            solves: 0,
+        }
+    }
+
+    /// `P` or `A` changed: the factorisation must be redone.
+    pub(crate) fn invalidate(&mut self) {
+        self.fresh = false;
+    }
+
+    /// Forgets the predicted active set (the next solve goes to the interior-point method).
+    pub(crate) fn forget(&mut self) {
+        self.predicted = None;
+    }
+
+    /// Predicts the active set of the next QP from a QP solution: the equality rows and
+    /// the rows whose dual exceeds their slack.
+    pub(crate) fn predict(&mut self, z: &[f64], s: &[f64]) {
+        let n_eq = self.n_eq;
+        let active = self.predicted.get_or_insert_with(|| vec![false; z.len()]);
+        for (r, a) in active.iter_mut().enumerate() {
+            *a = r < n_eq || z[r] > s[r];
+        }
+    }
+
+    /// Solves the QP on the predicted active set, correcting it up to `max_changes` times.
+    /// Returns false (leaving the prediction in place) if no working set tried satisfies
+    /// the QP's optimality conditions to `tol`.
+    pub(crate) fn solve(
+        &mut self,
+        data: &QpData<'_>,
+        out: &mut QpSolution<'_>,
+        max_changes: usize,
+        tol: f64,
+    ) -> bool {
+        let Some(mut active) = self.predicted.take() else {
+            return false;
+        };
+        let mut solved = false;
+        for _ in 0..=max_changes {
+            if !self.fresh || self.working != active {
+                self.working.copy_from_slice(&active);
+                if !self.factorize(data) {
+                    break;
+                }
+            }
+            if !self.solve_kkt(data) {
+                break;
+            }
+            if self.check(data, out, &mut active, tol) {
+                solved = true;
+                break;
+            }
+        }
+        self.predicted = Some(active);
+        if solved {
+            self.solves += 1;
+        }
+        solved
+    }
+
+    /// Writes the KKT values for the current working set and factorises.
+    fn factorize(&mut self, data: &QpData<'_>) -> bool {
+        let values = &mut self.kkt.nzval;
+        for (k, &v) in data.p.nzval.iter().enumerate() {
+            values[self.p_map[k]] = if self.p_diag[k] { v + STATIC_REG } else { v };
+        }
+        for (k, &v) in data.a.nzval.iter().enumerate() {
+            let row = data.a.rowval[k];
+            values[self.a_map[k]] = if self.working[row] { v } else { 0.0 };
+        }
+        for (r, &pos) in self.row_diag.iter().enumerate() {
+            values[pos] = if self.working[r] { -STATIC_REG } else { -1.0 };
+        }
+        self.factorizations += 1;
+        let outcome = catch_unwind(AssertUnwindSafe(|| match self.factor.as_mut() {
+            Some(factor) => {
+                factor.update_values(&self.all, &self.kkt.nzval);
+                factor.refactor().is_ok()
+            }
+            None => {
+                let mut signs = vec![1_i8; self.n + self.n_rows];
+                signs[self.n..].fill(-1);
+                let settings = QDLDLSettings {
+                    Dsigns: Some(signs),
+                    ..QDLDLSettings::default()
+                };
+                match QDLDLFactorisation::new(&self.kkt, Some(settings)) {
+                    Ok(factor) => {
+                        self.factor = Some(factor);
+                        true
+                    }
+                    Err(_) => false,
+                }
+            }
+        }));
+        self.fresh = matches!(outcome, Ok(true))
+            && self
+                .factor
+                .as_ref()
+                .is_some_and(|f| f.D.iter().all(|v| v.is_finite()));
+        if !self.fresh {
+            self.factor = None;
+        }
+        self.fresh
+    }
+
+    /// Solves the unregularised KKT system of the working set by iterative refinement;
+    /// the solution `(d, z)` is left in `self.x`. False if it does not converge.
+    fn solve_kkt(&mut self, data: &QpData<'_>) -> bool {
+        let Some(factor) = self.factor.as_mut() else {
+            return false;
+        };
+        let n = self.n;
+        for (t, &q) in self.rhs[..n].iter_mut().zip(data.q) {
+            *t = -q;
+        }
+        for (r, t) in self.rhs[n..].iter_mut().enumerate() {
+            *t = if self.working[r] { data.b[r] } else { 0.0 };
+        }
+        let scale = 1.0 + self.rhs.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        self.x.fill(0.0);
+        self.residual.copy_from_slice(&self.rhs);
+        let mut norm = f64::INFINITY;
+        for _ in 0..MAX_REFINEMENT {
+            factor.solve(&mut self.residual);
+            for (x, &dx) in self.x.iter_mut().zip(&self.residual) {
+                *x += dx;
+            }
+            kkt_residual(data, &self.working, &self.rhs, &self.x, &mut self.residual);
+            norm = self.residual.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+            if !norm.is_finite() || norm <= REFINEMENT_TOL * scale {
+                break;
+            }
+        }
+        norm <= RESIDUAL_LIMIT * scale
+    }
+
+    /// Checks the QP's optimality conditions for the solution in `self.x`. If they hold,
+    /// writes the solution to `out`; otherwise updates `active` by the primal-dual
+    /// active-set rule.
+    fn check(
+        &self,
+        data: &QpData<'_>,
+        out: &mut QpSolution<'_>,
+        active: &mut [bool],
+        tol: f64,
+    ) -> bool {
+        let (n, n_eq) = (self.n, self.n_eq);
+        let (d, z) = self.x.split_at(n);
+        out.s.copy_from_slice(data.b);
+        for (col, &d_col) in d.iter().enumerate() {
+            for k in data.a.colptr[col]..data.a.colptr[col + 1] {
+                out.s[data.a.rowval[k]] -= data.a.nzval[k] * d_col;
+            }
+        }
+        let primal_tol = tol * (1.0 + data.b.iter().fold(0.0_f64, |m, v| m.max(v.abs())));
+        let dual_tol = tol * (1.0 + z.iter().fold(0.0_f64, |m, v| m.max(v.abs())));
+        let mut optimal = true;
+        for r in n_eq..self.n_rows {
+            if self.working[r] && z[r] < -dual_tol {
+                active[r] = false;
+                optimal = false;
+            } else if !self.working[r] && out.s[r] < -primal_tol {
+                active[r] = true;
+                optimal = false;
+            }
+        }
+        if !optimal {
+            return false;
+        }
+        out.d.copy_from_slice(d);
+        for (r, (&working, (z_out, s_out))) in self
+            .working
+            .iter()
+            .zip(out.z.iter_mut().zip(out.s.iter_mut()))
+            .enumerate()
+        {
+            if working {
+                *z_out = if r < n_eq { z[r] } else { z[r].max(0.0) };
+                *s_out = 0.0;
+            } else {
+                *z_out = 0.0;
+                *s_out = s_out.max(0.0);
+            }
+        }
+        true
+    }
+}
+
+/// `residual = rhs - K x` for the unregularised KKT matrix of the working set (rows
+/// outside it: `z_r = 0`).
+fn kkt_residual(data: &QpData<'_>, working: &[bool], rhs: &[f64], x: &[f64], residual: &mut [f64]) {
+    let n = data.p.n;
+    let (d, z) = x.split_at(n);
+    residual.copy_from_slice(rhs);
+    let (r_d, r_z) = residual.split_at_mut(n);
+    let p = data.p;
+    for col in 0..n {
+        for k in p.colptr[col]..p.colptr[col + 1] {
+            let row = p.rowval[k];
+            let v = p.nzval[k];
+            r_d[row] -= v * d[col];
+            if row != col {
+                r_d[col] -= v * d[row];
+            }
+        }
+    }
+    let a = data.a;
+    for col in 0..n {
+        for k in a.colptr[col]..a.colptr[col + 1] {
+            let row = a.rowval[k];
+            if working[row] {
+                let v = a.nzval[k];
+                r_d[col] -= v * z[row];
+                r_z[row] -= v * d[col];
+            }
+        }
+    }
+    for (r, (res, &zr)) in r_z.iter_mut().zip(z).enumerate() {
+        if !working[r] {
+            *res = zr;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clarabel::solver::{
+        DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+    };
+
+    /// A deterministic generator of numbers in [-1, 1).
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        }
+    }
+
+    /// A random convex QP: `P = M'M + 0.1 I` (dense upper triangle), `n_eq` equality
+    /// rows and `n_ineq` inequality rows, feasible at a random point with half of the
+    /// inequalities tight there.
+    struct RandomQp {
+        p: CscMatrix<f64>,
+        a: CscMatrix<f64>,
+        q: Vec<f64>,
+        b: Vec<f64>,
+        n_eq: usize,
+    }
+
+    fn dense_csc(
+        rows: usize,
+        cols: usize,
+        value: impl Fn(usize, usize) -> Option<f64>,
+    ) -> CscMatrix<f64> {
+        let (mut colptr, mut rowval, mut nzval) = (vec![0], Vec::new(), Vec::new());
+        for c in 0..cols {
+            for r in 0..rows {
+                if let Some(v) = value(r, c) {
+                    rowval.push(r);
+                    nzval.push(v);
+                }
+            }
+            colptr.push(rowval.len());
+        }
+        CscMatrix::new(rows, cols, colptr, rowval, nzval)
+    }
+
+    fn random_qp(seed: u64, n: usize, n_eq: usize, n_ineq: usize) -> RandomQp {
+        let mut rng = Lcg(seed);
+        let m: Vec<Vec<f64>> = (0..n)
+            .map(|_| (0..n).map(|_| rng.next()).collect())
+            .collect();
+        let p = dense_csc(n, n, |r, c| {
+            (r <= c).then(|| {
+                (0..n).map(|k| m[k][r] * m[k][c]).sum::<f64>() + if r == c { 0.1 } else { 0.0 }
+            })
+        });
+        let rows = n_eq + n_ineq;
+        let a_rows: Vec<Vec<f64>> = (0..rows)
+            .map(|_| (0..n).map(|_| rng.next()).collect())
+            .collect();
+        let a = dense_csc(rows, n, |r, c| Some(a_rows[r][c]));
+        let x0: Vec<f64> = (0..n).map(|_| rng.next()).collect();
+        let b = (0..rows)
+            .map(|r| {
+                let ax: f64 = (0..n).map(|c| a_rows[r][c] * x0[c]).sum();
+                if r < n_eq || r % 2 == 0 {
+                    ax
+                } else {
+                    ax + rng.next().abs()
+                }
+            })
+            .collect();
+        let q = (0..n).map(|_| 3.0 * rng.next()).collect();
+        RandomQp { p, a, q, b, n_eq }
+    }
+
+    /// Clarabel's solution `(d, z, s)`.
+    fn clarabel(qp: &RandomQp) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let rows = qp.a.m;
+        let cones = [
+            SupportedConeT::ZeroConeT(qp.n_eq),
+            SupportedConeT::NonnegativeConeT(rows - qp.n_eq),
+        ];
+        let settings = DefaultSettings {
+            verbose: false,
+            tol_gap_abs: 1e-10,
+            tol_gap_rel: 1e-10,
+            tol_feas: 1e-10,
+            ..DefaultSettings::default()
+        };
+        let mut solver = DefaultSolver::new(&qp.p, &qp.q, &qp.a, &qp.b, &cones, settings).unwrap();
+        solver.solve();
+        assert_eq!(solver.solution.status, SolverStatus::Solved);
+        let sol = &solver.solution;
+        (sol.x.clone(), sol.z.clone(), sol.s.clone())
+    }
+
+    fn solve_from(
+        qp: &RandomQp,
+        prediction: &[bool],
+        max_changes: usize,
+    ) -> Option<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+        let (n, rows) = (qp.a.n, qp.a.m);
+        let mut active_set = ActiveSetQp::new(&qp.p, &qp.a, qp.n_eq);
+        active_set.predicted = Some(prediction.to_vec());
+        let (mut d, mut z, mut s) = (vec![0.0; n], vec![0.0; rows], vec![0.0; rows]);
+        let data = QpData {
+            p: &qp.p,
+            a: &qp.a,
+            q: &qp.q,
+            b: &qp.b,
+        };
+        let mut out = QpSolution {
+            d: &mut d,
+            z: &mut z,
+            s: &mut s,
+        };
+        active_set
+            .solve(&data, &mut out, max_changes, 1e-9)
+            .then_some((d, z, s))
+    }
+
+    /// The largest violation of the QP's KKT conditions by `(d, z, s)`: stationarity
+    /// `Pd + q + A'z = 0`, `Ad + s = b`, cone membership and complementarity.
+    fn kkt_violation(qp: &RandomQp, d: &[f64], z: &[f64], s: &[f64]) -> f64 {
+        let mut stat = qp.q.clone();
+        let mut prim: Vec<f64> = s.iter().zip(&qp.b).map(|(s, b)| s - b).collect();
+        for col in 0..qp.p.n {
+            for k in qp.p.colptr[col]..qp.p.colptr[col + 1] {
+                let (row, v) = (qp.p.rowval[k], qp.p.nzval[k]);
+                stat[row] += v * d[col];
+                if row != col {
+                    stat[col] += v * d[row];
+                }
+            }
+            for k in qp.a.colptr[col]..qp.a.colptr[col + 1] {
+                let (row, v) = (qp.a.rowval[k], qp.a.nzval[k]);
+                stat[col] += v * z[row];
+                prim[row] += v * d[col];
+            }
+        }
+        let mut worst = stat
+            .iter()
+            .chain(&prim)
+            .fold(0.0_f64, |m, v| m.max(v.abs()));
+        for r in 0..qp.a.m {
+            if r < qp.n_eq {
+                worst = worst.max(s[r].abs());
+            } else {
+                worst = worst.max((-z[r]).max(-s[r]).max((z[r] * s[r]).abs()));
+            }
+        }
+        worst
+    }
+
+    fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+        a.iter().zip(b).fold(0.0, |m, (x, y)| m.max((x - y).abs()))
+    }
+
+    #[test]
+    fn the_correct_active_set_gives_the_clarabel_solution() {
+        for seed in 0..20 {
+            let qp = random_qp(seed, 12, 3, 10);
+            let (d, z, s) = clarabel(&qp);
+            let active: Vec<bool> = (0..qp.a.m).map(|r| r < qp.n_eq || z[r] > s[r]).collect();
+            let (d2, z2, s2) = solve_from(&qp, &active, 0).expect("the optimal active set");
+            let violation = kkt_violation(&qp, &d2, &z2, &s2);
+            assert!(
+                violation < 1e-11,
+                "seed {seed}: KKT violated by {violation}"
+            );
+            assert!(
+                max_diff(&d, &d2) < 1e-6,
+                "seed {seed}: d differs from Clarabel"
+            );
+            assert!(
+                max_diff(&z, &z2) < 1e-6,
+                "seed {seed}: z differs from Clarabel"
+            );
+        }
+    }
+
+    #[test]
+    fn a_wrong_prediction_is_rejected_without_corrections_and_repaired_with_them() {
+        let mut repaired = 0;
+        for seed in 0..20 {
+            let qp = random_qp(100 + seed, 12, 3, 10);
+            let (d, _, s) = clarabel(&qp);
+            let equalities_only: Vec<bool> = (0..qp.a.m).map(|r| r < qp.n_eq).collect();
+            let binding = s[qp.n_eq..].iter().any(|&v| v < 1e-9);
+            if binding {
+                assert!(
+                    solve_from(&qp, &equalities_only, 0).is_none(),
+                    "seed {seed}"
+                );
+            }
+            if let Some((d2, _, _)) = solve_from(&qp, &equalities_only, 20) {
+                assert!(
+                    max_diff(&d, &d2) < 1e-8,
+                    "seed {seed}: repaired step differs"
+                );
+                repaired += 1;
+            }
+        }
+        assert!(
+            repaired >= 10,
+            "the active-set rule repaired only {repaired} of 20"
+        );
+    }
+}
