@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from kkt_check import kkt_residual
 
 import rusttraj as rt
 from rusttraj.benchmark.metrics import passes
@@ -15,23 +16,6 @@ PINNED = {
     ("one_obstacle", "hermite_simpson"): (32, 54.0061),
     ("two_obstacles", "hermite_simpson"): (24, 63.0362),
 }
-
-
-def kkt_residual(sol):
-    """Dual infeasibility of the returned point with IPOPT's multipliers (bounds excluded
-    where active)."""
-    tr = sol.transcription
-    grad = np.zeros(tr.n)
-    tr.gradient(sol.y, grad)
-    rows, cols = tr.jacobian_structure()
-    vals = np.zeros(len(rows))
-    tr.jacobian_values(sol.y, vals)
-    jt_lam = np.zeros(tr.n)
-    np.add.at(jt_lam, cols, vals * sol.multipliers[rows])
-    r = grad + jt_lam
-    lo, hi = tr.variable_bounds()
-    free = (sol.y > lo + 1e-7) & (sol.y < hi - 1e-7)
-    return np.max(np.abs(r[free]))
 
 
 @pytest.fixture(scope="module")

@@ -4,9 +4,13 @@ import os
 import signal
 import threading
 
+import numpy as np
 import pytest
+from kkt_check import kkt_residual
 
 import rusttraj as rt
+from rusttraj.benchmark.metrics import passes
+from rusttraj.benchmark.sqp_ratios import PREVIOUS_TASK, Case, compare, format_table
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +29,9 @@ def test_sqp_solves_goto_to_the_ipopt_minimum(goto_pair):
     assert sqp.stats["dual_infeasibility"] <= 1e-6
     assert sqp.max_defect <= 1e-6 and sqp.terminal_error <= 1e-6
     assert 5 <= sqp.iterations <= 30
-    assert sqp.stats["qp_iterations"] >= sqp.iterations
+    # One QP per iteration at least; after the first, the warm start solves nearly all.
+    assert sqp.stats["qp_solves"] >= sqp.iterations
+    assert sqp.stats["qp_warm_solves"] >= sqp.stats["qp_solves"] - 2
 
 
 def test_sqp_timings_add_up(goto_pair):
@@ -66,11 +72,97 @@ def test_bad_sqp_options_name_the_option(options, words):
 
 
 def test_ctrl_c_stops_the_solve_with_status_interrupted():
-    prob = rt.tasks.ballbot("two_obstacles")
+    # The quadrotor from the zero guess takes the SQP hundreds of iterations.
+    prob = rt.tasks.quadrotor()
     timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
     timer.start()
     try:
-        sol = rt.solve(prob, scheme="hermite_simpson", nodes=100, solver="sqp", init="linear")
+        sol = rt.solve(prob, scheme="hermite_simpson", nodes=50, solver="sqp", init="zero")
     finally:
         timer.cancel()
     assert sol.status == "interrupted" and not sol.success
+
+
+def _pair(task, scheme, init):
+    """SQP and IPOPT from the same start; an incremental start is IPOPT's solution of the
+    previous task."""
+    prob = rt.tasks.ballbot(task)
+    if init == "incremental":
+        prev = rt.tasks.ballbot(PREVIOUS_TASK[task])
+        init = rt.solve(prev, scheme=scheme, nodes=100, init="linear")
+    sqp = rt.solve(prob, scheme=scheme, nodes=100, solver="sqp", init=init)
+    ipopt = rt.solve(prob, scheme=scheme, nodes=100, solver="ipopt", init=init)
+    return sqp, ipopt
+
+
+@pytest.mark.parametrize(
+    "task, scheme, init",
+    [
+        ("one_obstacle", "hermite_simpson", "linear"),
+        ("one_obstacle", "hermite_simpson", "incremental"),
+        ("two_obstacles", "hermite_simpson", "linear"),
+        ("two_obstacles", "hermite_simpson", "incremental"),
+        ("one_obstacle", "trapezoidal", "linear"),
+        ("two_obstacles", "trapezoidal", "linear"),
+    ],
+)
+def test_sqp_reaches_the_ipopt_minimum_and_satisfies_kkt(task, scheme, init):
+    sqp, ipopt = _pair(task, scheme, init)
+    assert sqp.success, sqp.status
+    assert passes(sqp) == passes(ipopt)
+    assert sqp.objective == pytest.approx(ipopt.objective, rel=1e-5)
+    assert sqp.stats["primal_infeasibility"] <= 1e-6
+    assert sqp.stats["dual_infeasibility"] <= 1e-6
+    assert sqp.max_violation <= 1e-6
+    assert kkt_residual(sqp) <= 1e-5
+    # Most QPs are solved on the predicted active set, without Clarabel.
+    assert sqp.stats["qp_warm_solves"] >= 0.7 * sqp.stats["qp_solves"]
+
+
+def test_warm_started_qps_reach_the_same_minimum_as_clarabel_alone():
+    prob = rt.tasks.ballbot("one_obstacle")
+    kw = dict(scheme="hermite_simpson", nodes=60, solver="sqp", init="linear")
+    warm = rt.solve(prob, **kw)
+    cold = rt.solve(prob, **kw, options={"qp_warm_start": False})
+    assert warm.success and cold.success
+    assert cold.stats["qp_warm_solves"] == 0 and cold.stats["qp_factorizations"] == 0
+    assert warm.objective == pytest.approx(cold.objective, rel=1e-7)
+    assert warm.stats["qp_iterations"] < cold.stats["qp_iterations"] / 3
+
+
+def test_sqp_wall_time_limit_is_a_status():
+    sol = rt.solve(
+        rt.tasks.quadrotor(),
+        scheme="hermite_simpson",
+        nodes=50,
+        solver="sqp",
+        init="zero",
+        options={"max_wall_time": 0.3},
+    )
+    assert sol.status == "time_limit" and not sol.success
+    assert sol.solve_time < 3.0
+
+
+# quadrotor.md 6.1 reference optima per side (x-first: px > py along the path).
+QUADROTOR_REF_N75 = {"x-first": 54.190456188480, "y-first": 54.190434907497}
+
+
+def test_sqp_solves_the_quadrotor_from_zero_to_a_reference_optimum():
+    sol = rt.solve(rt.tasks.quadrotor(), scheme="trapezoidal", nodes=75, solver="sqp", init="zero")
+    assert sol.success, sol.status
+    side = "x-first" if np.mean(sol.x[:, 0] - sol.x[:, 1]) > 0 else "y-first"
+    assert sol.objective == pytest.approx(QUADROTOR_REF_N75[side], rel=1e-6)
+    assert sol.stats["dual_infeasibility"] <= 1e-6
+
+
+def test_bench_sqp_rows_and_table():
+    cases = [Case("ballbot", "goto", "trapezoidal", 30, "linear")]
+    rows = compare(cases, repeats=1)
+    (row,) = rows
+    assert row["ipopt_success"] and row["sqp_success"] and row["sqp_status"] == "solved"
+    assert row["same_minimum"]
+    assert row["ratio"] == pytest.approx(row["sqp_s"] / row["ipopt_s"])
+    assert 0 < row["qp_share"] < 1
+    table = format_table(rows)
+    assert "| ballbot/goto | trapezoidal | 30 | linear |" in table
+    assert "none: the SQP reached IPOPT's minimum in every case." in table

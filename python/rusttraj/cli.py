@@ -84,6 +84,22 @@ def _bench_solvers(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_sqp(args: argparse.Namespace) -> int:
+    from .benchmark import sqp_ratios
+
+    cases = sqp_ratios.default_cases(
+        nodes=args.nodes, schemes=args.schemes, quadrotor_nodes=args.quadrotor_nodes
+    )
+    rows = sqp_ratios.compare(
+        cases,
+        repeats=args.repeats,
+        sqp_time_limit=args.time_limit,
+        progress=lambda what: print(what, file=sys.stderr, flush=True),
+    )
+    print(sqp_ratios.format_table(rows))
+    return 0
+
+
 def _fail(message: str) -> int:
     print(f"rusttraj: error: {message}", file=sys.stderr)
     return 2
@@ -221,6 +237,21 @@ def build_parser() -> argparse.ArgumentParser:
     solvers.add_argument("--nodes", type=int, default=100)
     solvers.add_argument("--repeats", type=int, default=3)
     solvers.set_defaults(func=_bench_solvers)
+    sqp = bench_sub.add_parser(
+        "sqp",
+        help="the SQP against IPOPT on the same NLPs, as ratios, with the SQP's failures",
+    )
+    sqp.add_argument("--nodes", type=int, default=100, help="ballbot nodes")
+    sqp.add_argument("--quadrotor-nodes", type=int, nargs="*", default=[50, 75])
+    sqp.add_argument(
+        "--schemes",
+        nargs="+",
+        default=["hermite_simpson", "trapezoidal"],
+        choices=["euler", "trapezoidal", "hermite_simpson"],
+    )
+    sqp.add_argument("--repeats", type=int, default=3)
+    sqp.add_argument("--time-limit", type=float, default=120.0, help="per SQP solve [s]")
+    sqp.set_defaults(func=_bench_sqp)
     peers = bench_sub.add_parser(
         "peers", help="the same ballbot NLP in CasADi vs rusttraj (needs rusttraj[peers])"
     )

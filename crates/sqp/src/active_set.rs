@@ -30,7 +30,7 @@ use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettings};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 /// Static regularisation of the factorised KKT matrix.
-const STATIC_REG: f64 = 1e-8;
+const STATIC_REG: f64 = 1e-10;
 /// Iterative-refinement steps allowed per solve.
 const MAX_REFINEMENT: usize = 8;
 /// Refinement stops once the residual is below this, relative to the right-hand side.

@@ -18,11 +18,13 @@ pub enum Status {
     NumericalFailure,
     /// The interrupt flag was set or the iteration callback asked to stop.
     Interrupted,
+    /// [`SqpSettings::max_wall_time`](crate::SqpSettings::max_wall_time) seconds passed.
+    TimeLimit,
 }
 
 impl Status {
     /// A lower-case name: `"solved"`, `"iteration_limit"`, `"infeasible"`,
-    /// `"numerical_failure"` or `"interrupted"`.
+    /// `"numerical_failure"`, `"interrupted"` or `"time_limit"`.
     pub fn as_str(self) -> &'static str {
         match self {
             Status::Solved => "solved",
@@ -30,6 +32,7 @@ impl Status {
             Status::Infeasible => "infeasible",
             Status::NumericalFailure => "numerical_failure",
             Status::Interrupted => "interrupted",
+            Status::TimeLimit => "time_limit",
         }
     }
 }

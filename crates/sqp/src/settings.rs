@@ -164,11 +164,14 @@ pub struct SqpSettings {
     /// corrections fail. Default true.
     pub qp_warm_start: bool,
     /// Corrections of the predicted active set (primal-dual active-set rule: add violated
-    /// rows, drop negative multipliers) tried before falling back to Clarabel. Default 5.
+    /// rows, drop negative multipliers) tried before falling back to Clarabel. Default 15.
     pub qp_active_set_changes: usize,
     /// Number of times a major iteration may increase the regularisation and re-solve its
     /// QP (after a QP failure, a non-descent step or a failed line search). Default 10.
     pub max_retries: usize,
+    /// Wall-clock limit of a solve in seconds, checked at every major iteration (> 0,
+    /// may be infinite). Default infinite.
+    pub max_wall_time: f64,
     /// Print one line per major iteration to stdout. Default false.
     pub verbose: bool,
 }
@@ -196,8 +199,9 @@ impl Default for SqpSettings {
             qp_tol: 1e-9,
             qp_max_iter: 200,
             qp_warm_start: true,
-            qp_active_set_changes: 5,
+            qp_active_set_changes: 15,
             max_retries: 10,
+            max_wall_time: f64::INFINITY,
             verbose: false,
         }
     }
@@ -218,6 +222,7 @@ mod allowed {
     pub const DELTA_MIN: &str = "a finite number > 0 and <= delta_init";
     pub const DELTA_MAX: &str = "a number >= delta_init";
     pub const PENALTY_MAX: &str = "a finite number >= penalty_init";
+    pub const WALL_TIME: &str = "a number > 0 (seconds, may be infinite)";
 }
 
 impl SqpSettings {
@@ -245,13 +250,14 @@ impl SqpSettings {
         "qp_warm_start",
         "qp_active_set_changes",
         "max_retries",
+        "max_wall_time",
         "verbose",
     ];
 
     /// Checks every field; the error names the first bad field and its allowed values.
     pub fn validate(&self) -> Result<(), SqpError> {
         let positive = |v: f64| v.is_finite() && v > 0.0;
-        let checks: [(&'static str, bool, String, &'static str); 15] = [
+        let checks: [(&'static str, bool, String, &'static str); 16] = [
             (
                 "tol",
                 positive(self.tol),
@@ -338,6 +344,12 @@ impl SqpSettings {
                 allowed::POSITIVE,
             ),
             (
+                "max_wall_time",
+                self.max_wall_time > 0.0,
+                self.max_wall_time.to_string(),
+                allowed::WALL_TIME,
+            ),
+            (
                 "qp_max_iter",
                 self.qp_max_iter >= 1 && u32::try_from(self.qp_max_iter).is_ok(),
                 self.qp_max_iter.to_string(),
@@ -411,6 +423,7 @@ impl SqpSettings {
                 next.qp_active_set_changes = as_count(name, &value, allowed::COUNT)?
             }
             "max_retries" => next.max_retries = as_count(name, &value, allowed::COUNT)?,
+            "max_wall_time" => next.max_wall_time = as_float(name, &value, allowed::WALL_TIME)?,
             "verbose" => next.verbose = as_bool(name, &value, allowed::BOOL)?,
             _ => unreachable!("every name in OPTION_NAMES has an arm"),
         }

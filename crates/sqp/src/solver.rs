@@ -92,7 +92,10 @@ impl SqpSolver {
     ) -> Result<SqpResult, SqpError> {
         let start = Instant::now();
         let mut run = Run::new(&self.settings, nlp, y0)?;
-        let status = run.iterate(self.interrupt.as_deref(), self.callback.as_mut());
+        let deadline = Duration::try_from_secs_f64(self.settings.max_wall_time)
+            .ok()
+            .and_then(|limit| start.checked_add(limit));
+        let status = run.iterate(deadline, self.interrupt.as_deref(), self.callback.as_mut());
         Ok(run.finish(status, start))
     }
 }
@@ -250,6 +253,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
     /// The major-iteration loop; returns how it ended.
     fn iterate(
         &mut self,
+        deadline: Option<Instant>,
         interrupt: Option<&AtomicBool>,
         mut callback: Option<&mut IterationCallback>,
     ) -> Status {
@@ -276,6 +280,9 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             }
             if interrupt.is_some_and(|flag| flag.load(Ordering::Relaxed)) {
                 return Status::Interrupted;
+            }
+            if deadline.is_some_and(|t| Instant::now() >= t) {
+                return Status::TimeLimit;
             }
             let info = IterationInfo {
                 iteration: self.iterations,

@@ -170,6 +170,31 @@ fn one_iteration_limit() {
 }
 
 #[test]
+fn wall_time_limit_is_a_status() {
+    let mut settings = SqpSettings::default();
+    settings.set_option("max_wall_time", 1e-9.into()).unwrap();
+    let r = SqpSolver::new(settings)
+        .unwrap()
+        .solve(&mut Hs71::new(), &Hs71::START)
+        .unwrap();
+    assert_eq!(r.status, Status::TimeLimit);
+    assert_eq!(r.status.as_str(), "time_limit");
+    assert_eq!(r.stats.iterations, 0);
+    let mut unlimited = SqpSettings::default();
+    unlimited
+        .set_option("max_wall_time", f64::INFINITY.into())
+        .unwrap();
+    let r = SqpSolver::new(unlimited)
+        .unwrap()
+        .solve(&mut Hs71::new(), &Hs71::START)
+        .unwrap();
+    assert_eq!(r.status, Status::Solved);
+    assert!(SqpSettings::default()
+        .set_option("max_wall_time", 0.0.into())
+        .is_err());
+}
+
+#[test]
 fn interrupt_flag_set_before_the_solve() {
     let flag = Arc::new(AtomicBool::new(true));
     let mut solver = solver();

@@ -1,0 +1,193 @@
+"""`rusttraj bench sqp`: the SQP against IPOPT on the same NLPs in the same process, as
+ratios, with the table of the cases where the SQP fails or finds another minimum."""
+
+from __future__ import annotations
+
+import statistics
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import Any
+
+from ..problem import Problem
+from ..solution import Solution
+from ..solve import solve
+from ..tasks import ballbot, quadrotor
+from .metrics import passes
+
+# The paper's incremental initialisation: each ballbot task starts from the solution of
+# the previous one (same scheme and nodes).
+PREVIOUS_TASK = {
+    "one_obstacle": "goto",
+    "two_obstacles": "one_obstacle",
+    "two_obstacles_bounds": "two_obstacles",
+}
+BALLBOT_TASKS = ("goto", "one_obstacle", "two_obstacles", "two_obstacles_bounds")
+# SNOPT through Drake's Python wheel on the quadrotor task, zero guess, N = 50, on this
+# machine class (the issue's figures) [s].
+SNOPT_DRAKE_SECONDS = {"hermite_simpson": 35.0, "trapezoidal": 6.5}
+# Objectives closer than this (relative), passing every obstacle on the same side, are
+# the same local minimum.
+SAME_MINIMUM_RTOL = 1e-5
+
+
+@dataclass(frozen=True)
+class Case:
+    """One NLP and starting point: `init` is "zero", "linear" or "incremental"."""
+
+    robot: str
+    task: str
+    scheme: str
+    nodes: int
+    init: str
+
+    @property
+    def label(self) -> str:
+        return f"{self.robot}/{self.task}"
+
+
+def default_cases(
+    nodes: int = 100,
+    schemes: Iterable[str] = ("hermite_simpson", "trapezoidal"),
+    quadrotor_nodes: Iterable[int] = (50, 75),
+) -> list[Case]:
+    """The issue's cases: the ballbot tasks with the linear and incremental guesses, and
+    the quadrotor with the zero guess."""
+    cases = []
+    for scheme in schemes:
+        for task in BALLBOT_TASKS:
+            for init in ("linear", "incremental") if task in PREVIOUS_TASK else ("linear",):
+                cases.append(Case("ballbot", task, scheme, nodes, init))
+    for scheme in schemes:
+        for n in quadrotor_nodes:
+            cases.append(Case("quadrotor", "cylinder", scheme, n, "zero"))
+    return cases
+
+
+def _problem(case: Case) -> Problem:
+    return ballbot(case.task) if case.robot == "ballbot" else quadrotor(case.task)
+
+
+def _start(case: Case) -> str | Solution:
+    """The initial guess; an incremental one is IPOPT's solution of the previous task."""
+    if case.init != "incremental":
+        return case.init
+    previous = ballbot(PREVIOUS_TASK[case.task])
+    return solve(previous, scheme=case.scheme, nodes=case.nodes, init="linear")
+
+
+def _median_solve(
+    case: Case, solver: str, start: str | Solution, repeats: int, options: dict[str, Any]
+) -> tuple[Solution, float]:
+    runs = [
+        solve(
+            _problem(case),
+            scheme=case.scheme,
+            nodes=case.nodes,
+            solver=solver,
+            init=start,
+            options=options,
+        )
+        for _ in range(repeats)
+    ]
+    return runs[-1], statistics.median(r.solve_time for r in runs)
+
+
+def compare(
+    cases: Iterable[Case],
+    repeats: int = 3,
+    sqp_time_limit: float = 120.0,
+    progress: Callable[[str], None] | None = None,
+) -> list[dict[str, Any]]:
+    """One row per case: both solvers' status, iterations, objective and median solve time
+    over `repeats` solves (the SQP is stopped after `sqp_time_limit` s, and a failed SQP
+    solve is not repeated), the SQP/IPOPT time ratio, whether both found the same minimum,
+    and where the SQP's time went."""
+    rows = []
+    for case in cases:
+        if progress:
+            progress(f"{case.label} {case.scheme} N={case.nodes} {case.init}")
+        start = _start(case)
+        ipopt, t_ipopt = _median_solve(case, "ipopt", start, repeats, {})
+        options = {"max_wall_time": sqp_time_limit}
+        sqp, t_sqp = _median_solve(case, "sqp", start, 1, options)
+        if sqp.success and repeats > 1:
+            sqp, t_sqp = _median_solve(case, "sqp", start, repeats, options)
+        same = (
+            ipopt.success
+            and sqp.success
+            and passes(ipopt) == passes(sqp)
+            and abs(sqp.objective - ipopt.objective) <= SAME_MINIMUM_RTOL * abs(ipopt.objective)
+        )
+        snopt = SNOPT_DRAKE_SECONDS.get(case.scheme) if case.robot == "quadrotor" else None
+        rows.append(
+            {
+                "case": case,
+                "ipopt_success": ipopt.success,
+                "sqp_success": sqp.success,
+                "ipopt_status": ipopt.status,
+                "ipopt_iterations": ipopt.iterations,
+                "ipopt_objective": ipopt.objective,
+                "ipopt_s": t_ipopt,
+                "sqp_status": sqp.status,
+                "sqp_iterations": sqp.iterations,
+                "sqp_objective": sqp.objective,
+                "sqp_s": t_sqp,
+                "ratio": t_sqp / t_ipopt,
+                "same_minimum": same,
+                "ipopt_passes": passes(ipopt),
+                "sqp_passes": passes(sqp),
+                "qp_share": sqp.timings["qp"] / sqp.solve_time,
+                "warm_share": sqp.stats["qp_warm_solves"] / max(sqp.stats["qp_solves"], 1),
+                "sqp_primal": sqp.stats["primal_infeasibility"],
+                "sqp_dual": sqp.stats["dual_infeasibility"],
+                "snopt_drake_s": snopt if case.nodes == 50 else None,
+            }
+        )
+    return rows
+
+
+def format_table(rows: list[dict[str, Any]]) -> str:
+    """The ratio table and the table of SQP failures and other minima, as Markdown."""
+    head = (
+        "| case | scheme | N | init | IPOPT status / it | IPOPT s | SQP status / it | SQP s "
+        "| SQP/IPOPT | same minimum | QP share | warm QPs |"
+    )
+    lines = [head, "|" + "---|" * 12]
+    for r in rows:
+        c = r["case"]
+        lines.append(
+            f"| {c.label} | {c.scheme} | {c.nodes} | {c.init} "
+            f"| {r['ipopt_status']} / {r['ipopt_iterations']} | {r['ipopt_s']:.3f} "
+            f"| {r['sqp_status']} / {r['sqp_iterations']} | {r['sqp_s']:.3f} "
+            f"| {r['ratio']:.2f} | {'yes' if r['same_minimum'] else 'no'} "
+            f"| {100 * r['qp_share']:.0f} % | {100 * r['warm_share']:.0f} % |"
+        )
+    snopt = [r for r in rows if r["snopt_drake_s"] and r["sqp_success"]]
+    if snopt:
+        lines += [
+            "",
+            "| quadrotor N=50 | SNOPT via Drake s | SQP s | speed-up |",
+            "|---|---|---|---|",
+        ]
+        for r in snopt:
+            lines.append(
+                f"| {r['case'].scheme} | {r['snopt_drake_s']:.1f} | {r['sqp_s']:.2f} "
+                f"| {r['snopt_drake_s'] / r['sqp_s']:.1f}x |"
+            )
+    odd = [r for r in rows if not r["same_minimum"]]
+    lines += ["", "SQP failures and other minima:", ""]
+    if not odd:
+        lines.append("none: the SQP reached IPOPT's minimum in every case.")
+        return "\n".join(lines)
+    lines += [
+        "| case | scheme | N | init | SQP status | J SQP | J IPOPT | sides SQP / IPOPT |",
+        "|" + "---|" * 8,
+    ]
+    for r in odd:
+        c = r["case"]
+        lines.append(
+            f"| {c.label} | {c.scheme} | {c.nodes} | {c.init} | {r['sqp_status']} "
+            f"| {r['sqp_objective']:.6f} | {r['ipopt_objective']:.6f} "
+            f"| {r['sqp_passes']} / {r['ipopt_passes']} |"
+        )
+    return "\n".join(lines)
