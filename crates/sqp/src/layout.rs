@@ -202,6 +202,27 @@ impl Layout {
         (self.g_lo[i] - v).max(v - self.g_hi[i]).max(0.0)
     }
 
+    /// Moves `y` into the interior of its bounds as IPOPT does with `bound_push` and
+    /// `bound_frac` both equal to `push`: a variable within
+    /// `min(push max(1, |bound|), push (hi - lo))` of a bound is moved to that distance.
+    /// Fixed variables stay on their value. `y` must already be within the bounds.
+    pub(crate) fn push_inside(&self, y: &mut [f64], push: f64) {
+        for ((v, &lo), &hi) in y.iter_mut().zip(&self.y_lo).zip(&self.y_hi) {
+            if lo == hi || push == 0.0 {
+                continue;
+            }
+            let width = hi - lo;
+            if lo.is_finite() {
+                let gap = (push * lo.abs().max(1.0)).min(push * width);
+                *v = v.max(lo + gap);
+            }
+            if hi.is_finite() {
+                let gap = (push * hi.abs().max(1.0)).min(push * width);
+                *v = v.min(hi - gap);
+            }
+        }
+    }
+
     /// `y` projected onto the variable bounds, in place.
     pub(crate) fn project(&self, y: &mut [f64]) {
         for ((v, &lo), &hi) in y.iter_mut().zip(&self.y_lo).zip(&self.y_hi) {

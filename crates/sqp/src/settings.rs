@@ -169,6 +169,12 @@ pub struct SqpSettings {
     /// Number of times a major iteration may increase the regularisation and re-solve its
     /// QP (after a QP failure, a non-descent step or a failed line search). Default 10.
     pub max_retries: usize,
+    /// The starting point is projected onto the variable bounds, then moved this far
+    /// into their interior (IPOPT's `bound_push` = `bound_frac`, relative to
+    /// `max(1, |bound|)` and to the bound interval), in [0, 0.5). A start on a bound can
+    /// make the linearisation degenerate (the quadrotor at zero thrust cannot tilt its
+    /// thrust), so every QP would be infeasible. Default 1e-2, as IPOPT.
+    pub bound_push: f64,
     /// Wall-clock limit of a solve in seconds, checked at every major iteration (> 0,
     /// may be infinite). Default infinite.
     pub max_wall_time: f64,
@@ -201,6 +207,7 @@ impl Default for SqpSettings {
             qp_warm_start: true,
             qp_active_set_changes: 15,
             max_retries: 10,
+            bound_push: 1e-2,
             max_wall_time: f64::INFINITY,
             verbose: false,
         }
@@ -222,6 +229,7 @@ mod allowed {
     pub const DELTA_MIN: &str = "a finite number > 0 and <= delta_init";
     pub const DELTA_MAX: &str = "a number >= delta_init";
     pub const PENALTY_MAX: &str = "a finite number >= penalty_init";
+    pub const BOUND_PUSH: &str = "a number in [0, 0.5)";
     pub const WALL_TIME: &str = "a number > 0 (seconds, may be infinite)";
 }
 
@@ -250,6 +258,7 @@ impl SqpSettings {
         "qp_warm_start",
         "qp_active_set_changes",
         "max_retries",
+        "bound_push",
         "max_wall_time",
         "verbose",
     ];
@@ -257,7 +266,7 @@ impl SqpSettings {
     /// Checks every field; the error names the first bad field and its allowed values.
     pub fn validate(&self) -> Result<(), SqpError> {
         let positive = |v: f64| v.is_finite() && v > 0.0;
-        let checks: [(&'static str, bool, String, &'static str); 16] = [
+        let checks: [(&'static str, bool, String, &'static str); 17] = [
             (
                 "tol",
                 positive(self.tol),
@@ -344,6 +353,12 @@ impl SqpSettings {
                 allowed::POSITIVE,
             ),
             (
+                "bound_push",
+                (0.0..0.5).contains(&self.bound_push),
+                self.bound_push.to_string(),
+                allowed::BOUND_PUSH,
+            ),
+            (
                 "max_wall_time",
                 self.max_wall_time > 0.0,
                 self.max_wall_time.to_string(),
@@ -423,6 +438,7 @@ impl SqpSettings {
                 next.qp_active_set_changes = as_count(name, &value, allowed::COUNT)?
             }
             "max_retries" => next.max_retries = as_count(name, &value, allowed::COUNT)?,
+            "bound_push" => next.bound_push = as_float(name, &value, allowed::BOUND_PUSH)?,
             "max_wall_time" => next.max_wall_time = as_float(name, &value, allowed::WALL_TIME)?,
             "verbose" => next.verbose = as_bool(name, &value, allowed::BOOL)?,
             _ => unreachable!("every name in OPTION_NAMES has an arm"),

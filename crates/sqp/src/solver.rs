@@ -209,6 +209,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         let qp = QpSubproblem::new(&layout, p_colptr, p_rowval, constraint_matrix, settings);
         let mut y = y0.to_vec();
         layout.project(&mut y);
+        layout.push_inside(&mut y, settings.bound_push);
         let nnz = jac.rows.len();
         Ok(Self {
             settings,
@@ -441,18 +442,27 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
     /// Elastic mode (Byrd, Nocedal & Waltz's steering rule): the reduction of the
     /// linearised violation achievable at all is measured with the largest penalty; the
     /// penalty is then raised by factors of 10 from its current value until the elastic
-    /// step achieves a fixed fraction of it. Leaves the chosen step in the QP. Returns
+    /// step achieves a fixed fraction of it (one elastic QP suffices when the step at the
+    /// current penalty already removes that fraction of the violation itself). Leaves the
+    /// chosen step in the QP. Returns
     /// whether no reduction is achievable (stalled), `None` if a QP failed.
     fn steer_elastic(&mut self) -> Option<bool> {
         let nu_max = self.penalty.max();
-        let best = self.elastic_reduction(nu_max)?;
-        let stalled = best <= INFEASIBLE_REDUCTION * self.theta
-            && self.layout.max_violation(&self.g) > self.settings.tol;
         let mut nu = self
             .penalty
             .nu()
             .max(self.settings.penalty_init)
             .min(nu_max);
+        // The achievable reduction is at most theta, and the linearised violation of the
+        // elastic step does not increase with nu: a step at the current penalty removing
+        // the required fraction of theta passes the test without measuring the best.
+        if self.elastic_reduction(nu)? >= ELASTIC_SUFFICIENT_REDUCTION * self.theta {
+            self.penalty.raise_to(nu);
+            return Some(false);
+        }
+        let best = self.elastic_reduction(nu_max)?;
+        let stalled = best <= INFEASIBLE_REDUCTION * self.theta
+            && self.layout.max_violation(&self.g) > self.settings.tol;
         if nu < nu_max {
             loop {
                 let reduction = self.elastic_reduction(nu)?;

@@ -202,7 +202,25 @@ fn interrupt_flag_set_before_the_solve() {
     let r = solver.solve(&mut Hs71::new(), &Hs71::START).unwrap();
     assert_eq!(r.status, Status::Interrupted);
     assert_eq!(r.stats.iterations, 0);
+    // HS71's start (1, 5, 5, 1) lies on its bounds 1 <= x <= 5: it is pushed inside by
+    // min(0.01 max(1, |bound|), 0.01 (5 - 1)), as IPOPT does.
+    let pushed = [1.01, 4.96, 4.96, 1.01];
+    for (a, e) in r.y.iter().zip(pushed) {
+        assert!((a - e).abs() <= 1e-15, "{:?}", r.y);
+    }
+}
+
+#[test]
+fn bound_push_zero_keeps_the_start_on_its_bounds() {
+    let mut settings = SqpSettings::default();
+    settings.set_option("bound_push", 0.0.into()).unwrap();
+    let mut solver = SqpSolver::new(settings).unwrap();
+    solver.set_interrupt(Arc::new(AtomicBool::new(true)));
+    let r = solver.solve(&mut Hs71::new(), &Hs71::START).unwrap();
     assert_eq!(r.y, Hs71::START);
+    assert!(SqpSettings::default()
+        .set_option("bound_push", 0.5.into())
+        .is_err());
 }
 
 #[test]
