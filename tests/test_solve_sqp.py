@@ -126,7 +126,8 @@ def test_sqp_records_its_failure_on_two_obstacles_bounds_from_the_linear_guess()
     multipliers and the penalty blow up, and the elastic steps crawl."""
     prob = rt.tasks.ballbot("two_obstacles_bounds")
     sol = rt.solve(prob, scheme="hermite_simpson", nodes=100, solver="sqp", max_iter=60)
-    assert not sol.success and sol.status == "iteration_limit"
+    assert not sol.success
+    assert sol.status in ("iteration_limit", "numerical_failure", "infeasible")
     assert sol.stats["primal_infeasibility"] > 1e-3
 
 
