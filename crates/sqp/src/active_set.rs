@@ -173,7 +173,7 @@ impl ActiveSetQp {
     }
 
     /// Solves the QP on the predicted active set, correcting it up to `max_changes` times.
-    /// Returns false (leaving the prediction in place) if no working set tried satisfies
+    /// Returns false (keeping the corrected prediction) if no working set tried satisfies
     /// the QP's optimality conditions to `tol`.
     pub(crate) fn solve(
         &mut self,
