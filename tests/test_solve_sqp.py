@@ -120,15 +120,23 @@ def test_sqp_reaches_the_ipopt_minimum_and_satisfies_kkt(task, scheme, init):
     assert sqp.stats["qp_warm_solves"] >= 0.6 * sqp.stats["qp_solves"]
 
 
-def test_sqp_records_its_failure_on_two_obstacles_bounds_from_the_linear_guess():
-    """The case of the SQP failure table that IPOPT solves (58 iterations): through the
-    obstacle centres the linearised keep-out rows have vanishing gradients, their
-    multipliers and the penalty blow up, and the elastic steps crawl."""
+def test_sqp_solves_two_obstacles_bounds_from_the_linear_guess():
+    """The linear guess runs through the obstacle centres, where the keep-out rows have
+    nearly vanishing gradients: the QPs are infeasible and the penalty grows to its cap.
+    Discarding the elastic multipliers above `elastic_multiplier_limit` keeps the Hessian
+    sane; with the limit raised out of the way the SQP crawls and runs out of iterations."""
     prob = rt.tasks.ballbot("two_obstacles_bounds")
-    sol = rt.solve(prob, scheme="hermite_simpson", nodes=100, solver="sqp", max_iter=60)
-    assert not sol.success
-    assert sol.status in ("iteration_limit", "numerical_failure", "infeasible")
-    assert sol.stats["primal_infeasibility"] > 1e-3
+    kw = dict(scheme="hermite_simpson", nodes=100, init="linear")
+    sqp = rt.solve(prob, solver="sqp", **kw)
+    ipopt = rt.solve(prob, solver="ipopt", **kw)
+    assert sqp.success, sqp.status
+    assert passes(sqp) == passes(ipopt) == "RL"
+    assert sqp.objective == pytest.approx(ipopt.objective, rel=1e-5)
+    assert sqp.stats["dual_infeasibility"] <= 1e-6 and kkt_residual(sqp) <= 1e-5
+    crawl = rt.solve(
+        prob, solver="sqp", max_iter=30, options={"elastic_multiplier_limit": 1e12}, **kw
+    )
+    assert not crawl.success and crawl.stats["primal_infeasibility"] > 1e-3
 
 
 def test_warm_started_qps_reach_the_same_minimum_as_clarabel_alone():

@@ -153,6 +153,13 @@ pub struct SqpSettings {
     /// Largest penalty parameter (also the elastic QP's penalty when measuring the
     /// achievable reduction of the constraint violation), >= `penalty_init`. Default 1e8.
     pub penalty_max: f64,
+    /// Penalty above which an elastic step's multipliers are discarded (set to zero), > 0.
+    /// Elastic duals are bounded by the penalty, not by the problem; once the penalty has
+    /// grown far past the multipliers of a regular QP they only inflate the next Hessian
+    /// (measured: regularisation ~1e10 and steps that crawl for hundreds of iterations on
+    /// the quadrotor from zero and on two_obstacles_bounds from the linear guess).
+    /// Default 100.
+    pub elastic_multiplier_limit: f64,
     /// Duality-gap (absolute and relative) and feasibility tolerance given to Clarabel,
     /// > 0. Default 1e-9.
     pub qp_tol: f64,
@@ -202,6 +209,7 @@ impl Default for SqpSettings {
             second_order_correction: true,
             penalty_init: 1.0,
             penalty_max: 1e8,
+            elastic_multiplier_limit: 1e2,
             qp_tol: 1e-9,
             qp_max_iter: 200,
             qp_warm_start: true,
@@ -253,6 +261,7 @@ impl SqpSettings {
         "second_order_correction",
         "penalty_init",
         "penalty_max",
+        "elastic_multiplier_limit",
         "qp_tol",
         "qp_max_iter",
         "qp_warm_start",
@@ -266,7 +275,7 @@ impl SqpSettings {
     /// Checks every field; the error names the first bad field and its allowed values.
     pub fn validate(&self) -> Result<(), SqpError> {
         let positive = |v: f64| v.is_finite() && v > 0.0;
-        let checks: [(&'static str, bool, String, &'static str); 17] = [
+        let checks: [(&'static str, bool, String, &'static str); 18] = [
             (
                 "tol",
                 positive(self.tol),
@@ -345,6 +354,12 @@ impl SqpSettings {
                 self.penalty_max.is_finite() && self.penalty_max >= self.penalty_init,
                 self.penalty_max.to_string(),
                 allowed::PENALTY_MAX,
+            ),
+            (
+                "elastic_multiplier_limit",
+                positive(self.elastic_multiplier_limit),
+                self.elastic_multiplier_limit.to_string(),
+                allowed::POSITIVE,
             ),
             (
                 "qp_tol",
@@ -431,6 +446,9 @@ impl SqpSettings {
             }
             "penalty_init" => next.penalty_init = as_float(name, &value, allowed::POSITIVE)?,
             "penalty_max" => next.penalty_max = as_float(name, &value, allowed::PENALTY_MAX)?,
+            "elastic_multiplier_limit" => {
+                next.elastic_multiplier_limit = as_float(name, &value, allowed::POSITIVE)?
+            }
             "qp_tol" => next.qp_tol = as_float(name, &value, allowed::POSITIVE)?,
             "qp_max_iter" => next.qp_max_iter = as_count(name, &value, allowed::POSITIVE_COUNT)?,
             "qp_warm_start" => next.qp_warm_start = as_bool(name, &value, allowed::BOOL)?,

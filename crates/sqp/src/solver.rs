@@ -413,6 +413,15 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         let theta_lin = linearized_violation(&self.layout, &self.g, &self.jd);
         if elastic {
             self.drop_relaxed_multipliers();
+            if self.penalty.nu() > self.settings.elastic_multiplier_limit {
+                // With a large penalty the elastic duals sit anywhere up to nu at the kinks
+                // of the l1 terms: no curvature information, but Hessian terms that would
+                // need a regularisation of the order of nu. The next Hessian is then the
+                // objective's until a regular QP provides multipliers again.
+                self.lambda_qp.fill(0.0);
+                self.z_lo_qp.fill(0.0);
+                self.z_hi_qp.fill(0.0);
+            }
         }
         if !elastic {
             let lambda_max = self.lambda_qp.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
