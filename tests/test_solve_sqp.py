@@ -10,7 +10,7 @@ from kkt_check import kkt_residual
 
 import rusttraj as rt
 from rusttraj.benchmark.metrics import passes
-from rusttraj.benchmark.sqp_ratios import PREVIOUS_TASK, Case, compare, format_table
+from rusttraj.benchmark.sqp_ratios import Case, compare, format_table, problem, start
 
 
 @pytest.fixture(scope="module")
@@ -84,14 +84,12 @@ def test_ctrl_c_stops_the_solve_with_status_interrupted():
 
 
 def _pair(task, scheme, init):
-    """SQP and IPOPT from the same start; an incremental start is IPOPT's solution of the
-    previous task."""
-    prob = rt.tasks.ballbot(task)
-    if init == "incremental":
-        prev = rt.tasks.ballbot(PREVIOUS_TASK[task])
-        init = rt.solve(prev, scheme=scheme, nodes=100, init="linear")
-    sqp = rt.solve(prob, scheme=scheme, nodes=100, solver="sqp", init=init)
-    ipopt = rt.solve(prob, scheme=scheme, nodes=100, solver="ipopt", init=init)
+    """SQP and IPOPT from the same start, as `rusttraj bench sqp` sets it up (an
+    incremental start is IPOPT's solution of the previous task)."""
+    case = Case("ballbot", task, scheme, 100, init)
+    prob, guess = problem(case), start(case)
+    sqp = rt.solve(prob, scheme=scheme, nodes=100, solver="sqp", init=guess)
+    ipopt = rt.solve(prob, scheme=scheme, nodes=100, solver="ipopt", init=guess)
     return sqp, ipopt
 
 

@@ -63,11 +63,12 @@ def default_cases(
     return cases
 
 
-def _problem(case: Case) -> Problem:
+def problem(case: Case) -> Problem:
+    """The case's Problem."""
     return ballbot(case.task) if case.robot == "ballbot" else quadrotor(case.task)
 
 
-def _start(case: Case) -> str | Solution:
+def start(case: Case) -> str | Solution:
     """The initial guess; an incremental one is IPOPT's solution of the previous task."""
     if case.init != "incremental":
         return case.init
@@ -75,21 +76,20 @@ def _start(case: Case) -> str | Solution:
     return solve(previous, scheme=case.scheme, nodes=case.nodes, init="linear")
 
 
-def _median_solve(
-    case: Case, solver: str, start: str | Solution, repeats: int, options: dict[str, Any]
-) -> tuple[Solution, float]:
-    runs = [
+def _solves(
+    case: Case, solver: str, init: str | Solution, count: int, options: dict[str, Any]
+) -> list[Solution]:
+    return [
         solve(
-            _problem(case),
+            problem(case),
             scheme=case.scheme,
             nodes=case.nodes,
             solver=solver,
-            init=start,
+            init=init,
             options=options,
         )
-        for _ in range(repeats)
+        for _ in range(count)
     ]
-    return runs[-1], statistics.median(r.solve_time for r in runs)
 
 
 def compare(
@@ -99,19 +99,22 @@ def compare(
     progress: Callable[[str], None] | None = None,
 ) -> list[dict[str, Any]]:
     """One row per case: both solvers' status, iterations, objective and median solve time
-    over `repeats` solves (the SQP is stopped after `sqp_time_limit` s, and a failed SQP
-    solve is not repeated), the SQP/IPOPT time ratio, whether both found the same minimum,
+    over `repeats` solves (the SQP is stopped after `sqp_time_limit` s, and a failed first
+    SQP solve is not repeated), the SQP/IPOPT time ratio, whether both found the same minimum,
     and where the SQP's time went."""
     rows = []
     for case in cases:
         if progress:
             progress(f"{case.label} {case.scheme} N={case.nodes} {case.init}")
-        start = _start(case)
-        ipopt, t_ipopt = _median_solve(case, "ipopt", start, repeats, {})
+        init = start(case)
+        ipopts = _solves(case, "ipopt", init, repeats, {})
         options = {"max_wall_time": sqp_time_limit}
-        sqp, t_sqp = _median_solve(case, "sqp", start, 1, options)
-        if sqp.success and repeats > 1:
-            sqp, t_sqp = _median_solve(case, "sqp", start, repeats, options)
+        sqps = _solves(case, "sqp", init, 1, options)
+        if sqps[0].success:
+            sqps += _solves(case, "sqp", init, repeats - 1, options)
+        ipopt, sqp = ipopts[-1], sqps[-1]
+        t_ipopt = statistics.median(r.solve_time for r in ipopts)
+        t_sqp = statistics.median(r.solve_time for r in sqps)
         same = (
             ipopt.success
             and sqp.success
