@@ -31,8 +31,8 @@ pub(crate) enum QpOutcome {
     Failed,
 }
 
-/// The elastic QP's own data (the parts that differ from the plain QP).
-struct Elastic {
+/// One QP in Clarabel form and its solver, created at the first solve.
+struct ClarabelQp {
     solver: Option<DefaultSolver<f64>>,
     p: CscMatrix<f64>,
     a: CscMatrix<f64>,
@@ -46,22 +46,18 @@ pub(crate) struct QpSubproblem {
     n: usize,
     n_eq: usize,
     n_rows: usize,
-    p: CscMatrix<f64>,
-    a: CscMatrix<f64>,
-    q: Vec<f64>,
-    b: Vec<f64>,
-    cones: Vec<SupportedConeT<f64>>,
+    /// The plain QP.
+    plain: ClarabelQp,
     /// `(Jacobian entry, position in A.nzval, sign)` for every Jacobian-valued entry of A.
     jac_slots: Vec<(usize, usize, f64)>,
     /// `(row, coefficient)` of each elastic slack in the constraint rows.
     slacks: Vec<(usize, f64)>,
     settings: DefaultSettings<f64>,
-    solver: Option<DefaultSolver<f64>>,
     /// The warm-started solve on the predicted active set, if enabled.
     active_set: Option<ActiveSetQp>,
     active_set_changes: usize,
     qp_tol: f64,
-    elastic: Option<Elastic>,
+    elastic: Option<ClarabelQp>,
     /// The last solution's step `d`.
     d: Vec<f64>,
     /// The last solution's duals of the constraint rows (unscaled).
@@ -139,15 +135,17 @@ impl QpSubproblem {
             active_set,
             active_set_changes: options.qp_active_set_changes,
             qp_tol,
-            p,
-            a,
-            q: vec![0.0; n],
-            b: vec![0.0; n_rows],
-            cones: cones(layout.n_eq, n_rows - layout.n_eq),
+            plain: ClarabelQp {
+                solver: None,
+                p,
+                a,
+                q: vec![0.0; n],
+                b: vec![0.0; n_rows],
+                cones: cones(layout.n_eq, n_rows - layout.n_eq),
+            },
             jac_slots,
             slacks,
             settings,
-            solver: None,
             elastic: None,
             d: vec![0.0; n],
             z: vec![0.0; n_rows],
@@ -161,38 +159,38 @@ impl QpSubproblem {
     /// Values of `P`, in the order of the pattern given at construction.
     pub(crate) fn p_values_mut(&mut self) -> &mut [f64] {
         self.invalidate();
-        &mut self.p.nzval
+        &mut self.plain.p.nzval
     }
 
     /// The values of `A`, with those of `P` to be written.
     pub(crate) fn hessian_parts(&mut self) -> (&[f64], &mut [f64]) {
         self.invalidate();
-        (&self.a.nzval, &mut self.p.nzval)
+        (&self.plain.a.nzval, &mut self.plain.p.nzval)
     }
 
     /// The right-hand side `b`, see [`Layout::fill_rhs`].
     pub(crate) fn b_mut(&mut self) -> &mut [f64] {
-        &mut self.b
+        &mut self.plain.b
     }
 
     /// The values of `A` and `b`, with `q` to be written.
     pub(crate) fn linear_parts(&mut self) -> (&[f64], &[f64], &mut [f64]) {
-        (&self.a.nzval, &self.b, &mut self.q)
+        (&self.plain.a.nzval, &self.plain.b, &mut self.plain.q)
     }
 
     /// The values of `A` and `b`.
     pub(crate) fn constraints(&self) -> (&[f64], &[f64]) {
-        (&self.a.nzval, &self.b)
+        (&self.plain.a.nzval, &self.plain.b)
     }
 
     /// Writes the Jacobian values (COO order of the structure) into `A`.
     pub(crate) fn set_jacobian(&mut self, jac: &[f64]) {
         self.invalidate();
         for &(_, pos, _) in &self.jac_slots {
-            self.a.nzval[pos] = 0.0;
+            self.plain.a.nzval[pos] = 0.0;
         }
         for &(k, pos, sign) in &self.jac_slots {
-            self.a.nzval[pos] += sign * jac[k];
+            self.plain.a.nzval[pos] += sign * jac[k];
         }
     }
 
@@ -200,9 +198,9 @@ impl QpSubproblem {
     pub(crate) fn curvature(&self, d: &[f64]) -> f64 {
         let mut sum = 0.0;
         for col in 0..self.n {
-            for k in self.p.colptr[col]..self.p.colptr[col + 1] {
-                let row = self.p.rowval[k];
-                let term = self.p.nzval[k] * d[row] * d[col];
+            for k in self.plain.p.colptr[col]..self.plain.p.colptr[col + 1] {
+                let row = self.plain.p.rowval[k];
+                let term = self.plain.p.nzval[k] * d[row] * d[col];
                 sum += if row == col { term } else { 2.0 * term };
             }
         }
@@ -250,10 +248,10 @@ impl QpSubproblem {
         let start = Instant::now();
         if let Some(active_set) = self.active_set.as_mut() {
             let data = QpData {
-                p: &self.p,
-                a: &self.a,
-                q: &self.q,
-                b: &self.b,
+                p: &self.plain.p,
+                a: &self.plain.a,
+                q: &self.plain.q,
+                b: &self.plain.b,
             };
             let mut out = QpSolution {
                 d: &mut self.d,
@@ -265,17 +263,9 @@ impl QpSubproblem {
                 return self.finish(start, 0, QpOutcome::Solved);
             }
         }
-        let (outcome, iters) = run(
-            &mut self.solver,
-            &self.p,
-            &self.q,
-            &self.a,
-            &self.b,
-            &self.cones,
-            &self.settings,
-        );
+        let (outcome, iters) = self.plain.solve(&self.settings);
         if outcome == QpOutcome::Solved {
-            let sol = self.solver.as_ref().map(|s| &s.solution);
+            let sol = self.plain.solver.as_ref().map(|s| &s.solution);
             if let Some(sol) = sol {
                 self.d.copy_from_slice(&sol.x[..self.n]);
                 self.z.copy_from_slice(&sol.z[..self.n_rows]);
@@ -303,23 +293,15 @@ impl QpSubproblem {
         let Some(el) = self.elastic.as_mut() else {
             return QpOutcome::Failed;
         };
-        for (dst, &src) in el.p.nzval.iter_mut().zip(&self.p.nzval) {
+        for (dst, &src) in el.p.nzval.iter_mut().zip(&self.plain.p.nzval) {
             *dst = src / nu;
         }
-        el.a.nzval[..self.a.nzval.len()].copy_from_slice(&self.a.nzval);
-        for (dst, &src) in el.q.iter_mut().zip(&self.q) {
+        el.a.nzval[..self.plain.a.nzval.len()].copy_from_slice(&self.plain.a.nzval);
+        for (dst, &src) in el.q.iter_mut().zip(&self.plain.q) {
             *dst = src / nu;
         }
-        el.b[..n_rows].copy_from_slice(&self.b);
-        let (outcome, iters) = run(
-            &mut el.solver,
-            &el.p,
-            &el.q,
-            &el.a,
-            &el.b,
-            &el.cones,
-            &self.settings,
-        );
+        el.b[..n_rows].copy_from_slice(&self.plain.b);
+        let (outcome, iters) = el.solve(&self.settings);
         if outcome == QpOutcome::Solved {
             if let Some(sol) = el.solver.as_ref().map(|s| &s.solution) {
                 self.d.copy_from_slice(&sol.x[..n]);
@@ -347,21 +329,21 @@ impl QpSubproblem {
         outcome
     }
 
-    fn build_elastic(&self) -> Elastic {
+    fn build_elastic(&self) -> ClarabelQp {
         let (n, n_rows, n_t) = (self.n, self.n_rows, self.slacks.len());
         let nx = n + n_t;
-        let mut p_colptr = self.p.colptr.clone();
-        p_colptr.resize(nx + 1, self.p.nzval.len());
+        let mut p_colptr = self.plain.p.colptr.clone();
+        p_colptr.resize(nx + 1, self.plain.p.nzval.len());
         let p = CscMatrix::new(
             nx,
             nx,
             p_colptr,
-            self.p.rowval.clone(),
-            self.p.nzval.clone(),
+            self.plain.p.rowval.clone(),
+            self.plain.p.nzval.clone(),
         );
-        let mut colptr = self.a.colptr.clone();
-        let mut rowval = self.a.rowval.clone();
-        let mut nzval = self.a.nzval.clone();
+        let mut colptr = self.plain.a.colptr.clone();
+        let mut rowval = self.plain.a.rowval.clone();
+        let mut nzval = self.plain.a.nzval.clone();
         for (s, &(row, coef)) in self.slacks.iter().enumerate() {
             rowval.extend([row, n_rows + s]);
             nzval.extend([coef, -1.0]);
@@ -370,7 +352,7 @@ impl QpSubproblem {
         let a = CscMatrix::new(n_rows + n_t, nx, colptr, rowval, nzval);
         let mut q = vec![1.0; nx];
         q[..n].fill(0.0);
-        Elastic {
+        ClarabelQp {
             solver: None,
             p,
             a,
@@ -442,71 +424,65 @@ fn cones(n_eq: usize, n_ineq: usize) -> Vec<SupportedConeT<f64>> {
     cones
 }
 
-/// Solves with the existing solver (data updated in place) or a new one. If a reused
-/// solver fails, it is rebuilt once from the current data: its equilibration, computed
-/// from the data it was built with, may no longer suit the current values.
-fn run(
-    slot: &mut Option<DefaultSolver<f64>>,
-    p: &CscMatrix<f64>,
-    q: &Vec<f64>,
-    a: &CscMatrix<f64>,
-    b: &Vec<f64>,
-    cones: &[SupportedConeT<f64>],
-    settings: &DefaultSettings<f64>,
-) -> (QpOutcome, usize) {
-    let reused = slot.is_some();
-    let (outcome, iters) = attempt(slot, p, q, a, b, cones, settings);
-    if outcome == QpOutcome::Failed && reused {
-        *slot = None;
-        let (outcome, more) = attempt(slot, p, q, a, b, cones, settings);
-        return (outcome, iters + more);
+impl ClarabelQp {
+    /// Solves with the existing solver (data updated in place) or a new one. If a reused
+    /// solver fails, it is rebuilt once from the current data: its equilibration, computed
+    /// from the data it was built with, may no longer suit the current values.
+    fn solve(&mut self, settings: &DefaultSettings<f64>) -> (QpOutcome, usize) {
+        let reused = self.solver.is_some();
+        let (outcome, iters) = self.attempt(settings);
+        if outcome == QpOutcome::Failed && reused {
+            self.solver = None;
+            let (outcome, more) = self.attempt(settings);
+            return (outcome, iters + more);
+        }
+        (outcome, iters)
     }
-    (outcome, iters)
-}
 
-/// Creates the solver if there is none (from the current data) or updates its data in
-/// place, then solves. A panic inside Clarabel is caught and reported as a failure.
-fn attempt(
-    slot: &mut Option<DefaultSolver<f64>>,
-    p: &CscMatrix<f64>,
-    q: &Vec<f64>,
-    a: &CscMatrix<f64>,
-    b: &Vec<f64>,
-    cones: &[SupportedConeT<f64>],
-    settings: &DefaultSettings<f64>,
-) -> (QpOutcome, usize) {
-    let result = catch_unwind(AssertUnwindSafe(|| {
-        match slot {
-            Some(solver) => {
-                let updated = solver
-                    .update_P(&p.nzval)
-                    .and_then(|_| solver.update_A(&a.nzval))
-                    .and_then(|_| solver.update_q(q))
-                    .and_then(|_| solver.update_b(b));
-                if updated.is_err() {
-                    return None;
+    /// Creates the solver if there is none (from the current data) or updates its data in
+    /// place, then solves. A panic inside Clarabel is caught and reported as a failure.
+    fn attempt(&mut self, settings: &DefaultSettings<f64>) -> (QpOutcome, usize) {
+        let Self {
+            solver: slot,
+            p,
+            a,
+            q,
+            b,
+            cones,
+        } = self;
+        let result = catch_unwind(AssertUnwindSafe(|| {
+            match slot {
+                Some(solver) => {
+                    let updated = solver
+                        .update_P(&p.nzval)
+                        .and_then(|_| solver.update_A(&a.nzval))
+                        .and_then(|_| solver.update_q(q))
+                        .and_then(|_| solver.update_b(b));
+                    if updated.is_err() {
+                        return None;
+                    }
                 }
+                None => *slot = DefaultSolver::new(p, q, a, b, cones, settings.clone()).ok(),
             }
-            None => *slot = DefaultSolver::new(p, q, a, b, cones, settings.clone()).ok(),
-        }
-        let solver = slot.as_mut()?;
-        solver.solve();
-        Some((solver.solution.status, solver.solution.iterations as usize))
-    }));
-    match result {
-        Ok(Some((status, iters))) => {
-            let outcome = match status {
-                SolverStatus::Solved | SolverStatus::AlmostSolved => QpOutcome::Solved,
-                SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
-                    QpOutcome::Infeasible
-                }
-                _ => QpOutcome::Failed,
-            };
-            (outcome, iters)
-        }
-        _ => {
-            *slot = None;
-            (QpOutcome::Failed, 0)
+            let solver = slot.as_mut()?;
+            solver.solve();
+            Some((solver.solution.status, solver.solution.iterations as usize))
+        }));
+        match result {
+            Ok(Some((status, iters))) => {
+                let outcome = match status {
+                    SolverStatus::Solved | SolverStatus::AlmostSolved => QpOutcome::Solved,
+                    SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                        QpOutcome::Infeasible
+                    }
+                    _ => QpOutcome::Failed,
+                };
+                (outcome, iters)
+            }
+            _ => {
+                *slot = None;
+                (QpOutcome::Failed, 0)
+            }
         }
     }
 }
