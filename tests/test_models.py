@@ -216,7 +216,7 @@ def test_derivatives_match_central_differences(model_cls, rng):
         np.testing.assert_allclose(hess, fdh, rtol=1e-6, atol=1e-6)
 
 
-# Ballbot physical properties (ballbot.md 5.3).
+# Ballbot physical properties (docs/ballbot.md 5.3).
 
 
 def test_mass_matrix_symmetric_positive_definite(ballbot, rng):

@@ -124,7 +124,7 @@ def test_accuracy_converges_with_nodes(sweep):
 
 
 def test_quadrotor_peer_values():
-    # quadrotor.md 7: Drake's TVLQR (with the affine term) gives 4.2e-5 (trapezoidal N = 50)
+    # docs/quadrotor.md 7: Drake's TVLQR (with the affine term) gives 4.2e-5 (trapezoidal N = 50)
     # and 5.9e-9 (Hermite-Simpson N = 50); open-loop final position error 4.7 m vs 0.054 m.
     peers = {"trapezoidal": (4.2e-5, 4.7), "hermite_simpson": (5.9e-9, 0.054)}
     for scheme, (mse_peer, open_peer) in peers.items():

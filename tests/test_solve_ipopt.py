@@ -40,7 +40,7 @@ def test_ballbot_hermite_simpson_converges(solved, task):
     iters, objective = PINNED[(task, "hermite_simpson")]
     assert 1 <= sol.iterations <= 2 * iters, "loose bound: counts vary with CPU/BLAS/MUMPS"
     assert sol.objective == pytest.approx(objective, rel=1e-5)
-    assert sol.T == pytest.approx(3.5, abs=1e-6), "optima at T_max (ballbot.md 6.3)"
+    assert sol.T == pytest.approx(3.5, abs=1e-6), "optima at T_max (docs/ballbot.md 6.3)"
     assert kkt_residual(sol) < 1e-5
     # the objective reported by IPOPT is the scheme's quadrature at the returned point
     assert sol.transcription.objective(sol.y) == pytest.approx(sol.objective, rel=1e-12)
@@ -77,7 +77,7 @@ def test_incremental_init_from_previous_task(solved):
 def test_quadrotor_converges_at_n50(scheme):
     sol = rt.solve(rt.tasks.quadrotor(), scheme=scheme, nodes=50, init="zero")
     assert sol.success, sol.status
-    # quadrotor.md 6.1: J ~ 54 family (either mirror side), T ~ 4.19 / 4.18
+    # docs/quadrotor.md 6.1: J ~ 54 family (either mirror side), T ~ 4.19 / 4.18
     ref = {"trapezoidal": 54.3338, "hermite_simpson": 54.0563}[scheme]
     assert sol.objective == pytest.approx(ref, rel=2e-5)
     assert 4.1 < sol.T < 4.3
@@ -187,7 +187,7 @@ def test_paper_observation_two_obstacles_bounds_fails_from_zero():
     assert sol.status != "solve_succeeded" and sol.max_violation > 1e-6
 
 
-# quadrotor.md 6.1 reference optima per side (x-first: px > py along the path).
+# docs/quadrotor.md 6.1 reference optima per side (x-first: px > py along the path).
 QUADROTOR_REF = {
     ("trapezoidal", 75): {"x-first": 54.190456188480, "y-first": 54.190434907497},
     ("hermite_simpson", 75): {"x-first": 54.035534313881, "y-first": 54.035076436970},

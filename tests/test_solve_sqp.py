@@ -161,7 +161,7 @@ def test_sqp_wall_time_limit_is_a_status():
     assert sol.solve_time < 3.0
 
 
-# quadrotor.md 6.1 reference optima per side (x-first: px > py along the path).
+# docs/quadrotor.md 6.1 reference optima per side (x-first: px > py along the path).
 QUADROTOR_REF_N75 = {"x-first": 54.190456188480, "y-first": 54.190434907497}
 
 

@@ -41,7 +41,7 @@ def test_default_weights():
     q, r = default_weights(rt.Ballbot())
     np.testing.assert_array_equal(np.diag(q), [10, 1, 10, 1, 10, 1, 1, 0.1, 1, 0.1])
     np.testing.assert_array_equal(r, np.eye(3))
-    q, r = default_weights(rt.Quadrotor())  # quadrotor.md section 7
+    q, r = default_weights(rt.Quadrotor())  # docs/quadrotor.md section 7
     np.testing.assert_array_equal(np.diag(q), [10, 10, 10, 1, 1, 1, 1, 1, 1, 0.1, 0.1, 0.1])
     np.testing.assert_array_equal(r, np.eye(4))
 

@@ -40,15 +40,18 @@ def _stabilise_and_plot(sol: object, out_dir: str) -> None:
     acc = accuracy(sol, ctrl)
     open_loop = simulate(sol)
     mse = "n/a" if acc.mse is None else f"{acc.mse:.3e}"
-    print(f"  TVLQR         {ctrl.status}; accuracy MSE (u - u*) {mse}")
-    print(f"  closed loop   final error {acc.simulation.final_error:.2e} ({acc.simulation.status})")
+    print(f"  TVLQR         {ctrl.status}; accuracy MSE (u - u*) {mse} ({acc.status})")
+    if acc.simulation is not None:
+        sim = acc.simulation
+        print(f"  closed loop   final error {sim.final_error:.2e} ({sim.status})")
     print(f"  open loop     final error {open_loop.final_error:.2e} ({open_loop.status})")
     plot.states(sol, path=out / "states.png")
     plot.controls(sol, path=out / "controls.png")
     plot.gains(ctrl, path=out / "gains.png")
-    plot.path(
-        sol, sim={"closed loop": acc.simulation, "open loop": open_loop}, path=out / "path.png"
-    )
+    runs = {"open loop": open_loop}
+    if acc.simulation is not None:
+        runs = {"closed loop": acc.simulation, **runs}
+    plot.path(sol, sim=runs, path=out / "path.png")
     print(f"  figures       {out}/states.png, controls.png, gains.png, path.png")
 
 

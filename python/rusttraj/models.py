@@ -95,7 +95,7 @@ class Model:
 
 
 class Ballbot(Model):
-    """The ballbot of ballbot.md: 10 states (torso angles and rates, ball angles and
+    """The ballbot of docs/ballbot.md: 10 states (torso angles and rates, ball angles and
     rates), 3 omniwheel torques. `params` overrides physical parameters by name."""
 
     _name = "ballbot"
@@ -118,7 +118,7 @@ class Ballbot(Model):
 
 
 class Quadrotor(Model):
-    """The 3D quadrotor of quadrotor.md: 12 states, 4 rotor thrusts ("+" layout)."""
+    """The 3D quadrotor of docs/quadrotor.md: 12 states, 4 rotor thrusts ("+" layout)."""
 
     _name = "quadrotor"
 

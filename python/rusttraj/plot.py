@@ -12,13 +12,23 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.figure import Figure
-from matplotlib.patches import Circle
 
 from .models import Model, Quadrotor
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+
+def _figure(**kwargs: Any) -> Figure:
+    """A new headless figure. matplotlib is imported here, on first use, so that
+    `import rusttraj` stays fast."""
+    from matplotlib.figure import Figure
+
+    return Figure(**kwargs)
+
 
 _UNITS = {
     "ballbot": {"d": "rad/s", "": "rad", "input": "N m"},
@@ -62,8 +72,12 @@ def _save(fig: Figure, path: str | Path | None) -> Figure:
 
 
 def _title(sol: Any) -> str:
+    """The plan's name, scheme, N and T; a plan whose solve failed is marked as such."""
     prob = sol.problem
-    return f"{getattr(prob, 'name', '')}: {sol.scheme}, N = {sol.nodes}, T = {sol.T:.3f} s"
+    title = f"{getattr(prob, 'name', '')}: {sol.scheme}, N = {sol.nodes}, T = {sol.T:.3f} s"
+    if not getattr(sol, "success", True):
+        title += f" [NOT SOLVED: {sol.status}]"
+    return title
 
 
 def _fine(sol: Any, per_interval: int = 10) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -80,7 +94,7 @@ def states(sol: Any, path: str | Path | None = None) -> Figure:
     t, x, _ = _fine(sol)
     ncols = 2 if len(names) <= 10 else 3
     nrows = math.ceil(len(names) / ncols)
-    fig = Figure(figsize=(5.0 * ncols, 1.9 * nrows + 0.6), layout="constrained")
+    fig = _figure(figsize=(5.0 * ncols, 1.9 * nrows + 0.6), layout="constrained")
     axes = fig.subplots(nrows, ncols, sharex=True, squeeze=False).ravel()
     for i, name in enumerate(names):
         ax = axes[i]
@@ -101,7 +115,7 @@ def controls(sol: Any, path: str | Path | None = None) -> Figure:
     """The planned inputs over time (interpolant; dots at the nodes), one panel."""
     model = sol.problem.model
     t, _, u = _fine(sol)
-    fig = Figure(figsize=(8.0, 4.0), layout="constrained")
+    fig = _figure(figsize=(8.0, 4.0), layout="constrained")
     ax = fig.subplots()
     for i, name in enumerate(model.input_names):
         (line,) = ax.plot(t, u[:, i], lw=1.4, label=name)
@@ -120,7 +134,7 @@ def gains(controller: Any, path: str | Path | None = None) -> Figure:
     model = controller.plan.model
     t, K = controller.t_grid, controller.K_grid
     nu = K.shape[1]
-    fig = Figure(figsize=(9.0, 2.6 * nu + 0.6), layout="constrained")
+    fig = _figure(figsize=(9.0, 2.6 * nu + 0.6), layout="constrained")
     axes = fig.subplots(nu, 1, sharex=True, squeeze=False)[:, 0]
     for i, ax in enumerate(axes):
         for j, name in enumerate(model.state_names):
@@ -158,7 +172,9 @@ def path(sol: Any, sim: Any = None, path: str | Path | None = None) -> Figure:
     if isinstance(model, Quadrotor):
         return _save(_path3d(sol, x, runs), path)
     p = model.position(x)
-    fig = Figure(figsize=(6.5, 6.5), layout="constrained")
+    from matplotlib.patches import Circle
+
+    fig = _figure(figsize=(6.5, 6.5), layout="constrained")
     ax = fig.subplots()
     for k, (cx, cy, rho) in enumerate(prob.obstacles):
         ax.add_patch(
@@ -197,7 +213,7 @@ def _path3d(sol: Any, x: np.ndarray, runs: list[tuple[str, Any]]) -> Figure:
     import mpl_toolkits.mplot3d  # noqa: F401  (registers the 3d projection)
 
     prob = sol.problem
-    fig = Figure(figsize=(7.5, 6.5), layout="constrained")
+    fig = _figure(figsize=(7.5, 6.5), layout="constrained")
     ax = fig.add_subplot(projection="3d")
     z_top = max(float(np.max(x[:, 2])), float(prob.x_goal[2])) + 0.5
     z_bot = min(float(np.min(x[:, 2])), 0.0)

@@ -47,6 +47,21 @@ def _bounds(value: Any, name: str, n: int) -> Bounds | None:
     return lo, hi
 
 
+def _check_within(name: str, x: np.ndarray, bounds: Bounds | None, names: list[str]) -> None:
+    """The fixed boundary state `x` must satisfy the state bounds, which also hold at the
+    node where the NLP pins it."""
+    if bounds is None:
+        return
+    lo, hi = bounds
+    outside = ~((lo <= x) & (x <= hi))
+    if np.any(outside):
+        i = int(np.argmax(outside))
+        raise ValueError(
+            f"{name}: component {i} ({names[i]}) = {x[i]:g} lies outside state_bounds "
+            f"[{lo[i]:g}, {hi[i]:g}]; widen state_bounds or move {name}"
+        )
+
+
 class Problem:
     """A motion task: minimise the integral of `x'Qx + u'Ru` from `x_init` to the hard goal
     `x_goal` with duration `T` in `t_bounds`, outside circular obstacles `(cx, cy, rho)` on
@@ -93,6 +108,8 @@ class Problem:
         self.obstacles = [tuple(map(float, o)) for o in obs.reshape(-1, 3)]
         self.state_bounds = _bounds(state_bounds, "state_bounds", nx)
         self.input_bounds = _bounds(input_bounds, "input_bounds", nu)
+        for label, x in (("x_init", self.x_init), ("x_goal", self.x_goal)):
+            _check_within(label, x, self.state_bounds, model.state_names)
         if clearance is None:
             clearance = model.params["r_b"] if isinstance(model, Ballbot) else 0.25
         if not np.isfinite(clearance) or clearance < 0:
@@ -110,6 +127,8 @@ class Problem:
         choice(scheme, "scheme", _core.SCHEME_NAMES)
         if isinstance(nodes, bool) or not isinstance(nodes, (int, np.integer)) or nodes < 2:
             raise ValueError(f"nodes: expected an integer >= 2, got {nodes!r}")
+        if nodes >= 2**64:
+            raise ValueError(f"nodes: {nodes} nodes exceed any addressable size; use fewer nodes")
         bounds = [
             None if b is None else (b[0].tolist(), b[1].tolist())
             for b in (self.state_bounds, self.input_bounds)

@@ -135,6 +135,7 @@ def simulate(
     samples: int = 1001,
     control_rate: float = 1000.0,
     max_deviation: float = 10.0,
+    saturate: bool = True,
 ) -> Simulation:
     """Simulates the plan `sol` on the nonlinear dynamics from `x0` (default: the plan's
     initial state) over `[0, t_final]` (default `T`; after `T` the reference holds `x*(T)`
@@ -148,7 +149,9 @@ def simulate(
     drawn (with `seed`) at `control_rate` Hz and held in between (closed loop only). The
     run stops as "diverged" when roll or pitch exceeds `FALL_ANGLE` or `||x - x*(t)||_inf`
     exceeds `max_deviation`. Outputs are sampled at `samples` uniform times. The reference
-    is the controller's plan. Divergence is a status, never an exception.
+    is the controller's plan. With `saturate` (default) the commanded input is clipped to
+    the problem's `input_bounds`, as a real actuator saturates; `saturate=False` applies it
+    unclipped. Divergence is a status, never an exception.
     """
     plan_model: Model = sol.problem.model
     plant = plan_model if model is None else model
@@ -200,6 +203,8 @@ def simulate(
 
     core = plant._core
     tilt = TILT_INDICES.get(plan_model.name)
+    bounds = getattr(sol.problem, "input_bounds", None) if saturate else None
+    u_lo, u_hi = (None, None) if bounds is None else bounds
 
     def make_rhs(k: int, nz: np.ndarray | None) -> Callable:
         def rhs(t: float, x: np.ndarray) -> np.ndarray:
@@ -210,6 +215,8 @@ def simulate(
                 u = u + v[nx + nu : ik].reshape(nu, nx) @ e
                 if affine and k >= 0:
                     u = u - v[ik:]
+            if bounds is not None:
+                u = np.clip(u, u_lo, u_hi)
             if d_in is not None:
                 u = u + np.asarray(d_in(t), dtype=np.float64)
             xd = core.f(x.reshape(1, nx), u.reshape(1, nu))[0]
@@ -255,6 +262,8 @@ def simulate(
         u = u + np.einsum("kij,kj->ki", v[:, nx + nu : ik].reshape(-1, nu, nx), e)
         if affine:
             u[ts <= T] -= v[ts <= T, ik:]
+    if bounds is not None:
+        u = np.clip(u, u_lo, u_hi)
     return _finish(sol, ts, xs, u, x_plan, u_plan, status, fail, t_end, x_end, nfev, closed)
 
 
@@ -321,8 +330,11 @@ def accuracy(
     with its default weights) over `[0, T]` and take the MSE between the applied and the
     planned input on `samples` uniform times (`t = 0, T/1000, ..., T` for 1001), averaged
     over samples and inputs. `sim_kwargs` go to `simulate` (x0, model, noise, ...). A failed
-    controller or simulation gives `mse = None` and its status."""
+    controller or simulation gives `mse = None` and its status; so does a plan whose solve
+    failed (status "plan_not_solved"): its inputs are not a trajectory worth tracking."""
     ctrl = tvlqr(sol) if controller is None else controller
+    if not getattr(sol, "success", True):
+        return Accuracy(None, "plan_not_solved", samples, None, None, None, None, ctrl, None)
     if ctrl.status != "ok":
         return Accuracy(None, ctrl.status, samples, None, None, None, None, ctrl, None)
     sim_kwargs.pop("t_final", None)

@@ -36,9 +36,18 @@ class Solution:
     def __post_init__(self) -> None:
         self.y = np.asarray(self.y, dtype=np.float64)
         tr = self.transcription
+        if self.y.shape != (tr.n,):
+            raise ValueError(f"y: expected shape ({tr.n},) for this NLP, got {self.y.shape}")
+        # NaN propagates through every metric; a point with NaN or inf is not a solution.
+        if not np.all(np.isfinite(self.y)):
+            self.success = False
         self.max_defect = float(tr.max_defect(self.y))
         self.terminal_error = float(tr.terminal_error(self.y))
-        self._violations = np.asarray(tr.row_violations(self.y))
+        # Constraint rows, then variable bounds (which hold x_init, a goal given as bounds,
+        # the state and input bounds and the bounds on dT).
+        self._violations = np.concatenate(
+            [np.asarray(tr.row_violations(self.y)), np.asarray(tr.variable_violations(self.y))]
+        )
 
     @property
     def transcription(self) -> Any:
@@ -82,14 +91,17 @@ class Solution:
 
     @property
     def max_violation(self) -> float:
-        """Largest constraint-row violation."""
+        """Largest violation of a constraint row or a variable bound (NaN if any is NaN)."""
         return float(self._violations.max()) if self._violations.size else 0.0
 
     def violations(self, top: int = 10) -> list[tuple[str, float]]:
-        """The `top` largest constraint violations, by row name, largest first."""
-        order = np.argsort(-self._violations)[:top]
-        names = self.transcription.row_names()
-        return [(names[i], float(self._violations[i])) for i in order if self._violations[i] > 0]
+        """The `top` largest violations of constraint rows (by row name) and variable bounds
+        (`"bound, node k, name"`), largest first; NaN entries first of all."""
+        v = self._violations
+        order = np.argsort(-np.where(np.isnan(v), np.inf, v), kind="stable")[:top]
+        tr = self.transcription
+        names = tr.row_names() + [f"bound, {name}" for name in tr.variable_names()]
+        return [(names[i], float(v[i])) for i in order if not v[i] <= 0]
 
     def interpolate(self, t: Any) -> tuple[np.ndarray, np.ndarray]:
         """`x(t), u(t)` with the scheme's own interpolant: `(K, nx), (K, nu)` for times `t`
@@ -101,8 +113,15 @@ class Solution:
           linear controls;
         - euler: linear states, piecewise-constant controls.
         """
-        ts = np.clip(np.atleast_1d(as_float_array(t, "t")), 0.0, self.T)
+        ts = np.atleast_1d(as_float_array(t, "t"))
+        if ts.ndim != 1:
+            raise ValueError(f"t: expected a time or a 1-D array of times, got shape {ts.shape}")
+        if np.any(np.isnan(ts)):
+            raise ValueError("t: times must not be NaN")
         h = self.dt
+        if not (np.isfinite(h) and h > 0):
+            raise ValueError(f"the solution's dT is {h}: no trajectory to interpolate")
+        ts = np.clip(ts, 0.0, self.T)
         k = np.minimum((ts / h).astype(int), self.nodes - 2)
         s = ts - k * h
         x, u = self.x, self.u

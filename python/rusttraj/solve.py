@@ -67,16 +67,17 @@ def solve(
         from .sqp import solve_sqp
 
         result = solve_sqp(tr, y0, float(tol), int(max_iter), options)
+    y, objective = _within_bounds(tr, result["y"], result["objective"])
     sol = Solution(
         problem=problem,
         scheme=scheme,
         nodes=int(nodes),
         solver=solver,
-        y=result["y"],
+        y=y,
         success=result["success"],
         status=result["status"],
         iterations=result["iterations"],
-        objective=result["objective"],
+        objective=objective,
         setup_time=setup_time,
         solve_time=result["solve_time"],
         timings=result["timings"],
@@ -86,3 +87,16 @@ def solve(
     )
     sol._tr = tr
     return sol
+
+
+def _within_bounds(tr: Any, y: np.ndarray, objective: float) -> tuple[np.ndarray, float]:
+    """`y` projected onto the variable bounds, and the objective there. IPOPT relaxes every
+    bound by its `bound_relax_factor` (1e-8), so a `dT` at its upper bound can come back
+    above it, and `T = (N - 1) dT` up to `(N - 1) 1e-8` s above `t_max`; the projection
+    moves no entry by more than that relaxation."""
+    lo, hi = tr.variable_bounds()
+    y = np.asarray(y, dtype=np.float64)
+    clipped = np.clip(y, lo, hi)
+    if np.array_equal(clipped, y, equal_nan=True):
+        return y, objective
+    return clipped, float(tr.objective(clipped))

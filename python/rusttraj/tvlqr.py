@@ -25,7 +25,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 from numpy.polynomial import chebyshev
 
 from .models import Model, Quadrotor
@@ -34,9 +33,9 @@ from .models import Model, Quadrotor
 CHEB_POINTS = 8
 
 # Default TVLQR weights per model (diagonals). Ballbot: Bryson's rule as in the planning
-# cost (ballbot.md 6.3: ~0.3 rad for torso angles, ~1 rad/s for their rates, ~3 rad/s of ball
+# cost (docs/ballbot.md 6.3: ~0.3 rad for torso angles, ~1 rad/s for their rates, ~3 rad/s of ball
 # rate, 1 N m per wheel) plus weight 1 on the ball angles (1 rad = r_b = 12.5 cm of position,
-# which the planning cost leaves free but a tracker must not). Quadrotor: quadrotor.md 7.
+# which the planning cost leaves free but a tracker must not). Quadrotor: docs/quadrotor.md 7.
 DEFAULT_WEIGHTS: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
     "ballbot": ((10, 1, 10, 1, 10, 1, 1, 0.1, 1, 0.1), (1, 1, 1)),
     "quadrotor": ((10, 10, 10, 1, 1, 1, 1, 1, 1, 0.1, 0.1, 0.1), (1, 1, 1, 1)),
@@ -256,9 +255,10 @@ class Controller:
     """A TVLQR tracking controller for a plan.
 
     Sign convention: `u(t, x) = u*(t) + K(t) (x*(t) - x)`, i.e. `u = u* - K (x - x*)`, with
-    `K(t) = R^-1 B(t)' S(t)` (nu x nx); with `affine=True` also `- k0(t)`. `status` is "ok", "riccati_diverged" (max |S_ij|
-    above `max_norm`) or "non_finite" (the sweep hit NaN/inf, e.g. a plan through a model
-    singularity); then `failure_time` is the end of the last step the backward sweep took
+    `K(t) = R^-1 B(t)' S(t)` (nu x nx); with `affine=True` also `- k0(t)`. `status` is "ok",
+    "plan_not_solved" (the plan's solve failed; no sweep, NaN gains), "riccati_diverged"
+    (max |S_ij| above `max_norm`) or "non_finite" (the sweep hit NaN/inf, e.g. a plan
+    through a model singularity); then `failure_time` is the end of the last step the backward sweep took
     (the first one over the threshold): the gains are NaN before it (and on the whole plan
     interval where it happened). `t_grid, S_grid,
     K_grid` sample `S` and `K` uniformly (a few points per plan interval). After `T` the
@@ -347,6 +347,8 @@ def _matrix(value: Any, name: str, n: int) -> np.ndarray:
 def lqr(a: Any, b: Any, q: Any, r: Any) -> tuple[np.ndarray, np.ndarray]:
     """Infinite-horizon continuous LQR: `(K, S)` with `K = R^-1 B' S` (scipy's CARE; raises
     if it has no stabilising solution)."""
+    import scipy.linalg  # on first use: keeps `import rusttraj` fast
+
     s = scipy.linalg.solve_continuous_are(a, b, q, r)
     return np.linalg.solve(r, np.asarray(b).T @ s), s
 
@@ -412,6 +414,7 @@ def tvlqr(
     max_norm: float = 1e10,
     grid_per_interval: int = 4,
     affine: bool = False,
+    require_solved: bool = True,
 ) -> Controller:
     """TVLQR along the plan `sol` (a `Solution`, or any object with `.problem` (`model`,
     `x_goal`), `.T`, `.nodes` and `.interpolate(t)`).
@@ -423,6 +426,8 @@ def tvlqr(
     It stops, without raising, when max |S_ij| exceeds `max_norm` or turns non-finite.
     `affine=True` also solves for the affine term of the value function driven by the plan's
     defect `c(t) = f(x*, u*) - dx*/dt` (as Drake does) and adds `-k0(t)` to the law.
+    A plan whose solve failed (`sol.success` False) is not stabilised: the controller has
+    status "plan_not_solved" and NaN gains, unless `require_solved=False`.
     """
     model: Model = sol.problem.model
     nx, nu = model.nx, model.nu
@@ -467,7 +472,9 @@ def tvlqr(
     y_T = Qfm.ravel() if ctab is None else np.concatenate([Qfm.ravel(), np.zeros(nx)])
     status, failure, nfev = "ok", None, 0
     S_tab = K_tab = k0_tab = None
-    if not check(T, y_T):
+    if require_solved and not getattr(sol, "success", True):
+        status, failure = "plan_not_solved", T
+    elif not check(T, y_T):
         status, failure = "riccati_diverged", T
     else:
         segments = [((k + 1) * h, k * h, make_rhs(k)) for k in range(n - 1, -1, -1)]

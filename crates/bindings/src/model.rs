@@ -1,8 +1,8 @@
 //! `_core.Model`: a robot model by name, with batched `f`, Jacobians and Hessians.
 
-use numpy::ndarray::{Array2, Array3};
+use numpy::ndarray::{Array, Dimension, ShapeBuilder};
 use numpy::{IntoPyArray, PyArray2, PyArray3, PyReadonlyArray2, PyUntypedArrayMethods};
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyMemoryError, PyValueError};
 use pyo3::prelude::*;
 use rusttraj_dynamics::{Ballbot, Dynamics, Quadrotor};
 use std::collections::HashMap;
@@ -61,6 +61,32 @@ fn same_rows(name: &str, k: usize, other: usize) -> PyResult<()> {
         )));
     }
     Ok(())
+}
+
+/// Zeros for a batch of `k` results of `width` values each, allocated fallibly: the size
+/// comes from the caller, so running out of memory is a `MemoryError`, not an abort.
+fn batch_zeros(k: usize, width: usize) -> PyResult<Vec<f64>> {
+    let too_big = || {
+        PyMemoryError::new_err(format!(
+            "x: a batch of K = {k} points needs {} values ({:.1} GiB) for the result, which \
+             could not be allocated; pass fewer points per call",
+            k.saturating_mul(width),
+            k as f64 * width as f64 * 8.0 / f64::from(1u32 << 30)
+        ))
+    };
+    let len = k.checked_mul(width).ok_or_else(too_big)?;
+    let mut v = Vec::new();
+    v.try_reserve_exact(len).map_err(|_| too_big())?;
+    v.resize(len, 0.0);
+    Ok(v)
+}
+
+/// `values` as an array of shape `dim` (their lengths agree by construction).
+fn shaped<D: Dimension, S: ShapeBuilder<Dim = D>>(
+    values: Vec<f64>,
+    dim: S,
+) -> PyResult<Array<f64, D>> {
+    Array::from_shape_vec(dim, values).map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
 impl Model {
@@ -168,19 +194,15 @@ impl Model {
         let k = batch_rows("x", &x, nx)?;
         same_rows("u", k, batch_rows("u", &u, nu)?)?;
         let (xs, us) = (x.as_array(), u.as_array());
-        let mut out = Array2::<f64>::zeros((k, nx));
+        let mut out = batch_zeros(k, nx)?;
         let mut xi = vec![0.0; nx];
         let mut ui = vec![0.0; nu];
-        for (r, mut row) in out.rows_mut().into_iter().enumerate() {
+        for (r, row) in out.chunks_exact_mut(nx).enumerate() {
             xi.iter_mut().zip(xs.row(r)).for_each(|(a, b)| *a = *b);
             ui.iter_mut().zip(us.row(r)).for_each(|(a, b)| *a = *b);
-            m.f(
-                &xi,
-                &ui,
-                row.as_slice_mut().expect("owned rows are contiguous"),
-            );
+            m.f(&xi, &ui, row);
         }
-        Ok(out.into_pyarray(py))
+        Ok(shaped(out, (k, nx))?.into_pyarray(py))
     }
 
     /// Jacobians for a batch: `(A (K, nx, nx), B (K, nx, nu))`.
@@ -196,8 +218,8 @@ impl Model {
         let k = batch_rows("x", &x, nx)?;
         same_rows("u", k, batch_rows("u", &u, nu)?)?;
         let (xs, us) = (x.as_array(), u.as_array());
-        let mut a = Array3::<f64>::zeros((k, nx, nx));
-        let mut b = Array3::<f64>::zeros((k, nx, nu));
+        let mut a = batch_zeros(k, nx * nx)?;
+        let mut b = batch_zeros(k, nx * nu)?;
         let mut xi = vec![0.0; nx];
         let mut ui = vec![0.0; nu];
         let mut f = vec![0.0; nx];
@@ -206,16 +228,16 @@ impl Model {
             xi.iter_mut().zip(xs.row(r)).for_each(|(d, s)| *d = *s);
             ui.iter_mut().zip(us.row(r)).for_each(|(d, s)| *d = *s);
             m.jacobian(&xi, &ui, &mut f, &mut jac);
+            let (ar, br) = (&mut a[r * nx * nx..], &mut b[r * nx * nu..]);
             for i in 0..nx {
-                for j in 0..nx {
-                    a[[r, i, j]] = jac[i * nz + j];
-                }
-                for j in 0..nu {
-                    b[[r, i, j]] = jac[i * nz + nx + j];
-                }
+                ar[i * nx..(i + 1) * nx].copy_from_slice(&jac[i * nz..i * nz + nx]);
+                br[i * nu..(i + 1) * nu].copy_from_slice(&jac[i * nz + nx..(i + 1) * nz]);
             }
         }
-        Ok((a.into_pyarray(py), b.into_pyarray(py)))
+        Ok((
+            shaped(a, (k, nx, nx))?.into_pyarray(py),
+            shaped(b, (k, nx, nu))?.into_pyarray(py),
+        ))
     }
 
     /// Hessians of `lam . f` in `(x, u)` for a batch: `(K, nz, nz)`.
@@ -232,22 +254,16 @@ impl Model {
         same_rows("u", k, batch_rows("u", &u, nu)?)?;
         same_rows("lam", k, batch_rows("lam", &lam, nx)?)?;
         let (xs, us, ls) = (x.as_array(), u.as_array(), lam.as_array());
-        let mut out = Array3::<f64>::zeros((k, nz, nz));
+        let mut out = batch_zeros(k, nz * nz)?;
         let mut xi = vec![0.0; nx];
         let mut ui = vec![0.0; nu];
         let mut li = vec![0.0; nx];
-        let mut h = vec![0.0; nz * nz];
-        for r in 0..k {
+        for (r, h) in out.chunks_exact_mut(nz * nz).enumerate() {
             xi.iter_mut().zip(xs.row(r)).for_each(|(d, s)| *d = *s);
             ui.iter_mut().zip(us.row(r)).for_each(|(d, s)| *d = *s);
             li.iter_mut().zip(ls.row(r)).for_each(|(d, s)| *d = *s);
-            m.hessian(&xi, &ui, &li, &mut h);
-            for i in 0..nz {
-                for j in 0..nz {
-                    out[[r, i, j]] = h[i * nz + j];
-                }
-            }
+            m.hessian(&xi, &ui, &li, h);
         }
-        Ok(out.into_pyarray(py))
+        Ok(shaped(out, (k, nz, nz))?.into_pyarray(py))
     }
 }

@@ -2,7 +2,7 @@
 //! numpy buffers (one Rust call per solver callback, no Python loop over nodes).
 
 use crate::model::Model;
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadwriteArray1};
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadwriteArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use rusttraj_dynamics::{Ballbot, Quadrotor};
@@ -31,6 +31,17 @@ fn check_len(name: &str, got: usize, want: usize) -> PyResult<()> {
         )));
     }
     Ok(())
+}
+
+/// `out` borrowed for writing. An `out` that shares memory with an input (`tr.gradient(y,
+/// y)`) or is read-only is a ValueError, where the borrow would otherwise panic.
+fn writable<'py>(out: &Bound<'py, PyArray1<f64>>) -> PyResult<PyReadwriteArray1<'py, f64>> {
+    out.try_readwrite().map_err(|_| {
+        PyValueError::new_err(
+            "out: expected a writable float64 array that shares no memory with the inputs \
+             (y, lam)",
+        )
+    })
 }
 
 /// The fields of a named task, as Python values:
@@ -203,8 +214,9 @@ impl PyTranscription {
     fn gradient(
         &mut self,
         y: PyReadonlyArray1<'_, f64>,
-        mut out: PyReadwriteArray1<'_, f64>,
+        out: &Bound<'_, PyArray1<f64>>,
     ) -> PyResult<()> {
+        let mut out = writable(out)?;
         let (y, out) = (y.as_slice()?, out.as_slice_mut()?);
         check_len("y", y.len(), self.inner.n())?;
         check_len("out", out.len(), self.inner.n())?;
@@ -216,8 +228,9 @@ impl PyTranscription {
     fn constraints(
         &mut self,
         y: PyReadonlyArray1<'_, f64>,
-        mut out: PyReadwriteArray1<'_, f64>,
+        out: &Bound<'_, PyArray1<f64>>,
     ) -> PyResult<()> {
+        let mut out = writable(out)?;
         let (y, out) = (y.as_slice()?, out.as_slice_mut()?);
         check_len("y", y.len(), self.inner.n())?;
         check_len("out", out.len(), self.inner.m())?;
@@ -238,8 +251,9 @@ impl PyTranscription {
     fn jacobian_values(
         &mut self,
         y: PyReadonlyArray1<'_, f64>,
-        mut out: PyReadwriteArray1<'_, f64>,
+        out: &Bound<'_, PyArray1<f64>>,
     ) -> PyResult<()> {
+        let mut out = writable(out)?;
         let (y, out) = (y.as_slice()?, out.as_slice_mut()?);
         check_len("y", y.len(), self.inner.n())?;
         check_len("out", out.len(), self.inner.jacobian_structure().0.len())?;
@@ -262,8 +276,9 @@ impl PyTranscription {
         y: PyReadonlyArray1<'_, f64>,
         obj_factor: f64,
         lam: PyReadonlyArray1<'_, f64>,
-        mut out: PyReadwriteArray1<'_, f64>,
+        out: &Bound<'_, PyArray1<f64>>,
     ) -> PyResult<()> {
+        let mut out = writable(out)?;
         let (y, lam, out) = (y.as_slice()?, lam.as_slice()?, out.as_slice_mut()?);
         check_len("y", y.len(), self.inner.n())?;
         check_len("lam", lam.len(), self.inner.m())?;
@@ -288,6 +303,24 @@ impl PyTranscription {
         let y = y.as_slice()?;
         check_len("y", y.len(), self.inner.n())?;
         Ok(self.inner.row_violations(y).into_pyarray(py))
+    }
+
+    /// Violation of every variable bound at `y`.
+    fn variable_violations<'py>(
+        &self,
+        py: Python<'py>,
+        y: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let y = y.as_slice()?;
+        check_len("y", y.len(), self.inner.n())?;
+        Ok(self.inner.variable_violations(y).into_pyarray(py))
+    }
+
+    /// The name of every variable.
+    fn variable_names(&self) -> Vec<String> {
+        (0..self.inner.n())
+            .map(|i| self.inner.variable_name(i))
+            .collect()
     }
 
     /// `max_k ||zeta_k||_inf` at `y`.

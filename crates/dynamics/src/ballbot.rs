@@ -1,4 +1,4 @@
-//! The ballbot (Rezero) of `shared/docs/ballbot.md`: a torso balancing on a ball driven
+//! The ballbot (Rezero) of docs/ballbot.md: a torso balancing on a ball driven
 //! by three omniwheels. 10 states, 3 wheel torques.
 
 // Small fixed-size matrix algebra reads best with explicit indices.
@@ -8,7 +8,7 @@ use crate::params::{define_parameters, ParamError, Parameters};
 use num_dual::DualNum;
 
 define_parameters! {
-    /// Physical parameters of the ballbot (ballbot.md section 2). Provenance: masses, ball
+    /// Physical parameters of the ballbot (docs/ballbot.md section 2). Provenance: masses, ball
     /// inertia, torso inertias and CoM height from OCS2's `ocs2_ballbot` description; wheel
     /// and ball radius from its parameter header; the 3 mm horizontal CoM offsets are
     /// neglected.
@@ -36,7 +36,7 @@ define_parameters! {
     }
 }
 
-/// State names, in order (ballbot.md section 1).
+/// State names, in order (docs/ballbot.md section 1).
 pub const BALLBOT_STATES: &[&str] = &[
     "phi_r", "dphi_r", "phi_p", "dphi_p", "phi_y", "dphi_y", "th_x", "dth_x", "th_y", "dth_y",
 ];
@@ -51,7 +51,7 @@ pub struct Ballbot {
     derived: Derived,
 }
 
-/// Constants derived from the parameters (ballbot.md section 2, "Derived constants").
+/// Constants derived from the parameters (docs/ballbot.md section 2, "Derived constants").
 #[derive(Debug, Clone, Copy)]
 struct Derived {
     j: [f64; 3],
@@ -81,7 +81,7 @@ impl Default for Ballbot {
 }
 
 /// Rotation, attitude-rate map and their products at one configuration, generic over the
-/// scalar type (ballbot.md sections 3-4). The attitude-rate map
+/// scalar type (docs/ballbot.md sections 3-4). The attitude-rate map
 /// `E = [[1, 0, -sp], [0, cr, sr cp], [0, -sr, cr cp]]` is kept implicit: its zeros and
 /// ones are spelled out in [`Terms::et`], `m_eta` and `g`, which keeps the dual-number
 /// evaluations (the derivatives) cheap.
@@ -178,7 +178,7 @@ impl Ballbot {
         }
     }
 
-    /// Generalised input forces `Q = S(q) u` (ballbot.md 4.2), ordered `(eta, th)`.
+    /// Generalised input forces `Q = S(q) u` (docs/ballbot.md 4.2), ordered `(eta, th)`.
     fn input_forces<D: DualNum<f64> + Copy>(&self, t: &Terms<D>, u: &[D]) -> [D; 5] {
         let s2 = std::f64::consts::FRAC_1_SQRT_2;
         let h3 = 3f64.sqrt() / 2.0;
@@ -195,7 +195,7 @@ impl Ballbot {
         [q0, q1, q2, -rt(1), rt(0)]
     }
 
-    /// The state derivative, generic over the scalar type (ballbot.md 4.3). The 5x5 solve
+    /// The state derivative, generic over the scalar type (docs/ballbot.md 4.3). The 5x5 solve
     /// eliminates the ball block in closed form (Schur complement, then Cramer's rule).
     pub fn eval<D: DualNum<f64> + Copy>(&self, x: &[D], u: &[D], out: &mut [D]) {
         let eta = [x[0], x[2], x[4]];

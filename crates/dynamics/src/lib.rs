@@ -7,8 +7,8 @@
 //! automatic differentiation seeded only on the variables each model actually depends on
 //! (see [`autodiff`]).
 //!
-//! Models: [`Ballbot`] (`shared/docs/ballbot.md`) and [`Quadrotor`]
-//! (`shared/docs/quadrotor.md`).
+//! Models: [`Ballbot`] (docs/ballbot.md) and [`Quadrotor`]
+//! (docs/quadrotor.md).
 
 pub mod autodiff;
 mod ballbot;

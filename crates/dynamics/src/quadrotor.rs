@@ -1,10 +1,10 @@
-//! The 3D quadrotor of `shared/docs/quadrotor.md`: 12 states, 4 rotor thrusts, "+" layout.
+//! The 3D quadrotor of docs/quadrotor.md: 12 states, 4 rotor thrusts, "+" layout.
 
 use crate::params::{define_parameters, ParamError, Parameters};
 use num_dual::DualNum;
 
 define_parameters! {
-    /// Physical parameters of the quadrotor (quadrotor.md section 2). Provenance: mass,
+    /// Physical parameters of the quadrotor (docs/quadrotor.md section 2). Provenance: mass,
     /// inertia, arm length, moment/thrust ratio and maximum thrust of the quadrotor model
     /// of ETH ADRL's Control Toolbox (some rounded there); `F_min = 0` is the spec's choice.
     QuadrotorParams {
@@ -27,7 +27,7 @@ define_parameters! {
     }
 }
 
-/// State names, in order (quadrotor.md 1.1).
+/// State names, in order (docs/quadrotor.md 1.1).
 pub const QUADROTOR_STATES: &[&str] = &[
     "px", "py", "pz", "roll", "pitch", "yaw", "vx", "vy", "vz", "p", "q", "r",
 ];
@@ -62,7 +62,7 @@ impl Quadrotor {
     }
 
     /// The state derivative, generic over the scalar type, evaluated in the order of
-    /// quadrotor.md 3.2 so that the check values match to the last bit or two.
+    /// docs/quadrotor.md 3.2 so that the check values match to the last bit or two.
     pub fn eval<D: DualNum<f64> + Copy>(&self, x: &[D], u: &[D], out: &mut [D]) {
         let p = &self.params;
         let (sphi, cphi) = x[3].sin_cos();

@@ -1,4 +1,4 @@
-//! Every check value of ballbot.md (5.1, 5.2) and quadrotor.md (3.3, 3.4).
+//! Every check value of docs/ballbot.md (5.1, 5.2) and docs/quadrotor.md (3.3, 3.4).
 
 use rusttraj_dynamics::{Ballbot, Dynamics, Quadrotor};
 

@@ -1,6 +1,8 @@
 //! Dense damped BFGS approximation of the Lagrangian Hessian (Powell damping, Nocedal &
 //! Wright Procedure 18.2), kept positive definite.
 
+use crate::error::SqpError;
+
 /// A dense symmetric positive definite `n x n` matrix `B`, row-major.
 #[derive(Debug, Clone)]
 pub(crate) struct DenseBfgs {
@@ -11,7 +13,25 @@ pub(crate) struct DenseBfgs {
     updated: bool,
 }
 
+/// Largest NLP the dense BFGS accepts. Its matrix, the dense upper triangle of the QP's
+/// `P` and the QP factorisation all grow with `n^2`: at this size they take about 1 GiB.
+pub(crate) const MAX_VARIABLES: usize = 5000;
+
 impl DenseBfgs {
+    /// Checks, before anything dense is allocated, that `n` variables are within
+    /// [`MAX_VARIABLES`]; the error names the option and the size it would need.
+    pub(crate) fn check_size(n: usize) -> Result<(), SqpError> {
+        if n <= MAX_VARIABLES {
+            return Ok(());
+        }
+        let gib = 5.0 * 8.0 * (n as f64).powi(2) / f64::from(1u32 << 30);
+        Err(SqpError::InvalidProblem(format!(
+            "hessian = \"bfgs\" keeps dense {n} x {n} matrices (about {gib:.1} GiB); it \
+             accepts at most {MAX_VARIABLES} variables: use hessian = \"exact\" (fewer nodes \
+             also work)"
+        )))
+    }
+
     /// `B = I`.
     pub(crate) fn new(n: usize) -> Self {
         let mut b = vec![0.0; n * n];

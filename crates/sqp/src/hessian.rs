@@ -88,6 +88,7 @@ impl HessianModel {
         let n = a.n;
         let (pattern, diag, source, convexification, mut augmentation) = match settings.hessian {
             HessianMode::Bfgs => {
+                DenseBfgs::check_size(n)?;
                 let coords = (0..n).flat_map(|c| (0..c).map(move |r| (c, r))).collect();
                 let (pattern, diag) = upper_pattern(n, coords);
                 (pattern, diag, Source::Bfgs(DenseBfgs::new(n)), None, None)

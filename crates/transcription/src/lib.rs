@@ -7,6 +7,7 @@
 pub mod nlp;
 pub mod problem;
 pub mod scheme;
+mod sizes;
 pub mod tasks;
 mod transcription;
 

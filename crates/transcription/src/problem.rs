@@ -16,10 +16,10 @@ pub struct Obstacle {
 /// How the goal state is imposed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Terminal {
-    /// `x_N - x_goal = 0` as constraint rows (ballbot.md 6.2: the zero guess really starts
+    /// `x_N - x_goal = 0` as constraint rows (docs/ballbot.md 6.2: the zero guess really starts
     /// with `x_N = 0`).
     Constraint,
-    /// `x_goal <= x_N <= x_goal` as variable bounds (quadrotor.md 5.2).
+    /// `x_goal <= x_N <= x_goal` as variable bounds (docs/quadrotor.md 5.2).
     Bounds,
 }
 
@@ -148,6 +148,28 @@ impl Problem {
         }
         check_bounds("state_bounds", &self.state_bounds, nx)?;
         check_bounds("input_bounds", &self.input_bounds, nu)?;
+        for (name, x) in [("x_init", &self.x_init), ("x_goal", &self.x_goal)] {
+            self.check_within_state_bounds(name, x)?;
+        }
+        Ok(())
+    }
+
+    /// The fixed boundary state `x` must satisfy `state_bounds`: the NLP pins it at the
+    /// first or last node, where the bounds also apply.
+    fn check_within_state_bounds(&self, name: &str, x: &[f64]) -> Result<(), ProblemError> {
+        let Some((lo, hi)) = &self.state_bounds else {
+            return Ok(());
+        };
+        if let Some(i) = (0..x.len()).find(|&i| !(lo[i] <= x[i] && x[i] <= hi[i])) {
+            return Err(ProblemError(format!(
+                "{name}: component {i} ({}) = {} lies outside state_bounds [{}, {}]; \
+                 widen state_bounds or move {name}",
+                self.model.state_names()[i],
+                x[i],
+                lo[i],
+                hi[i]
+            )));
+        }
         Ok(())
     }
 

@@ -2,7 +2,7 @@
 
 use crate::problem::ProblemError;
 
-/// How the dynamics are enforced between nodes (ballbot.md 6.4).
+/// How the dynamics are enforced between nodes (docs/ballbot.md 6.4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Scheme {
     /// `x_{k+1} - x_k - dT f_k`, left-rectangle cost.
@@ -40,7 +40,7 @@ impl Scheme {
     }
 }
 
-/// The primal initial guesses of ballbot.md 6.6 (`incremental` is a previous solution and
+/// The primal initial guesses of docs/ballbot.md 6.6 (`incremental` is a previous solution and
 /// is passed as a full decision vector instead).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Guess {

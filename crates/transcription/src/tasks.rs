@@ -1,4 +1,4 @@
-//! The paper's tasks as named presets (ballbot.md 6.5, quadrotor.md 4).
+//! The paper's tasks as named presets (docs/ballbot.md 6.5, docs/quadrotor.md 4).
 
 use crate::problem::{Obstacle, Problem, ProblemError, Terminal};
 use rusttraj_dynamics::{Ballbot, Dynamics, Quadrotor};
@@ -14,12 +14,12 @@ pub const BALLBOT_TASKS: &[&str] = &[
 /// The quadrotor task names.
 pub const QUADROTOR_TASKS: &[&str] = &["cylinder"];
 
-/// Obstacle O1 of ballbot.md 6.5.
+/// Obstacle O1 of docs/ballbot.md 6.5.
 pub const BALLBOT_O1: Obstacle = Obstacle {
     center: [0.10, 1.00],
     radius: 0.30,
 };
-/// Obstacle O2 of ballbot.md 6.5.
+/// Obstacle O2 of docs/ballbot.md 6.5.
 pub const BALLBOT_O2: Obstacle = Obstacle {
     center: [0.95, 2.10],
     radius: 0.30,

@@ -1,6 +1,6 @@
 //! The transcribed NLP: layout, bounds, objective, constraints and exact sparse derivatives.
 //!
-//! Decision vector (ballbot.md 6.1): `y = (x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, dT)`,
+//! Decision vector (docs/ballbot.md 6.1): `y = (x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, dT)`,
 //! nodes numbered from 0 here (node `k` is the spec's `k + 1`). Constraint rows, in order:
 //! the `N - 1` interval defects (`nx` rows each), the terminal rows `x_{N-1} - x_goal`
 //! (`nx` rows, only with [`Terminal::Constraint`]), and one obstacle row per node and
@@ -17,6 +17,7 @@
 use crate::nlp::Nlp;
 use crate::problem::{Problem, ProblemError, Terminal};
 use crate::scheme::{Guess, Scheme};
+use crate::sizes::{Shape, Sizes};
 use std::collections::HashMap;
 
 /// Scratch space reused by every evaluation (no allocation per call).
@@ -83,6 +84,14 @@ struct PointCache {
 }
 
 impl PointCache {
+    /// An empty cache with room for one point of the transcription's size.
+    fn with_capacity(sizes: &Sizes) -> Result<Self, ProblemError> {
+        Ok(PointCache {
+            at: sizes.reserved(sizes.n)?,
+            level: Level::Nothing,
+        })
+    }
+
     /// Whether the values for `y` are held to at least `need`.
     fn holds(&self, y: &[f64], need: Level) -> bool {
         self.level >= need && self.at == y
@@ -128,7 +137,9 @@ pub struct Transcription {
 }
 
 impl Transcription {
-    /// Transcribes `problem` with `scheme` on `nodes >= 2` nodes.
+    /// Transcribes `problem` with `scheme` on `nodes >= 2` nodes. Every size is computed
+    /// with checked arithmetic and every buffer allocated fallibly before use, so an absurd
+    /// `nodes` is an error naming it and the memory it implies.
     pub fn new(problem: Problem, scheme: Scheme, nodes: usize) -> Result<Self, ProblemError> {
         problem.validate()?;
         if nodes < 2 {
@@ -136,28 +147,18 @@ impl Transcription {
                 "nodes: expected at least 2, got {nodes}"
             )));
         }
-        let model = problem.model.clone();
-        let (nx, nz) = (model.nx(), model.nz());
-        let n = nodes * nz + 1;
-        let intervals = nodes - 1;
-        let n_terminal = if problem.terminal == Terminal::Constraint {
-            nx
-        } else {
-            0
-        };
-        let m = intervals * nx + n_terminal + nodes * problem.obstacles.len();
-        let w = 2 * nz + 1;
+        let (nx, nz) = (problem.model.nx(), problem.model.nz());
         let mut t = Transcription {
             scheme,
             nodes,
             nx,
             nz,
-            n,
-            m,
-            y_lo: vec![f64::NEG_INFINITY; n],
-            y_hi: vec![f64::INFINITY; n],
-            g_lo: vec![0.0; m],
-            g_hi: vec![0.0; m],
+            n: 0,
+            m: 0,
+            y_lo: vec![],
+            y_hi: vec![],
+            g_lo: vec![],
+            g_hi: vec![],
             jac_rows: vec![],
             jac_cols: vec![],
             defect_entries: vec![],
@@ -167,30 +168,72 @@ impl Transcription {
             node_hess_map: vec![],
             interval_hess_entries: vec![],
             interval_hess_map: vec![],
-            scratch: Scratch {
-                f: vec![0.0; nodes * nx],
-                jac: vec![0.0; nodes * nx * nz],
-                mid_z: vec![0.0; intervals * nz],
-                mid_f: vec![0.0; intervals * nx],
-                mid_jac: vec![0.0; intervals * nx * nz],
-                local_jac: vec![0.0; nx * w],
-                local_hess: vec![0.0; w * w],
-                c: vec![0.0; nz * w],
-                hc_c: vec![0.0; nz * w],
-                hz: vec![0.0; nz * nz],
-                mu: vec![0.0; nodes * nx],
-                vz: vec![0.0; nz],
-                vw: vec![0.0; w],
-                lam_neg: vec![0.0; nx],
-                nodes_at: PointCache::default(),
-                mid_at: PointCache::default(),
-            },
+            scratch: Scratch::default(),
             problem,
         };
+        t.defect_entries = t.defect_pattern();
+        t.node_hess_entries = t.node_hessian_pattern();
+        t.interval_hess_entries = t.interval_hessian_pattern();
+        let shape = Shape {
+            nx,
+            nz,
+            terminal_rows: t.terminal_rows(),
+            obstacles: t.problem.obstacles.len(),
+            defect_entries: t.defect_entries.len(),
+            node_hess_entries: t.node_hess_entries.len(),
+            interval_hess_entries: t.interval_hess_entries.len(),
+        };
+        let sizes = Sizes::new(&shape, nodes)?;
+        t.allocate(&sizes)?;
         t.set_bounds();
         t.build_jacobian_structure();
-        t.build_hessian_structure();
+        t.build_hessian_structure(&sizes)?;
         Ok(t)
+    }
+
+    /// Constraint rows of the terminal condition: `nx` as rows, none as bounds.
+    fn terminal_rows(&self) -> usize {
+        if self.problem.terminal == Terminal::Constraint {
+            self.nx
+        } else {
+            0
+        }
+    }
+
+    /// Allocates every buffer whose size depends on `nodes` (fallibly).
+    fn allocate(&mut self, sizes: &Sizes) -> Result<(), ProblemError> {
+        let (nodes, nx, nz) = (self.nodes, self.nx, self.nz);
+        let intervals = nodes - 1;
+        let w = 2 * nz + 1;
+        let (n, m) = (sizes.n, sizes.m);
+        self.n = n;
+        self.m = m;
+        self.y_lo = sizes.filled(n, f64::NEG_INFINITY)?;
+        self.y_hi = sizes.filled(n, f64::INFINITY)?;
+        self.g_lo = sizes.filled(m, 0.0)?;
+        self.g_hi = sizes.filled(m, 0.0)?;
+        self.jac_rows = sizes.reserved(sizes.jac_nnz)?;
+        self.jac_cols = sizes.reserved(sizes.jac_nnz)?;
+        // Bounded by `sizes.scratch`, which was computed with checked arithmetic.
+        self.scratch = Scratch {
+            f: sizes.filled(nodes * nx, 0.0)?,
+            jac: sizes.filled(nodes * nx * nz, 0.0)?,
+            mid_z: sizes.filled(intervals * nz, 0.0)?,
+            mid_f: sizes.filled(intervals * nx, 0.0)?,
+            mid_jac: sizes.filled(intervals * nx * nz, 0.0)?,
+            local_jac: vec![0.0; nx * w],
+            local_hess: vec![0.0; w * w],
+            c: vec![0.0; nz * w],
+            hc_c: vec![0.0; nz * w],
+            hz: vec![0.0; nz * nz],
+            mu: sizes.filled(nodes * nx, 0.0)?,
+            vz: vec![0.0; nz],
+            vw: vec![0.0; w],
+            lam_neg: vec![0.0; nx],
+            nodes_at: PointCache::with_capacity(sizes)?,
+            mid_at: PointCache::with_capacity(sizes)?,
+        };
+        Ok(())
     }
 
     fn set_bounds(&mut self) {
@@ -251,7 +294,8 @@ impl Transcription {
         }
     }
 
-    fn build_jacobian_structure(&mut self) {
+    /// Structural entries `(row, local col)` of one interval's defect block.
+    fn defect_pattern(&self) -> Vec<(usize, usize)> {
         let (nx, nz) = (self.nx, self.nz);
         let w = 2 * nz + 1;
         let pattern = self.problem.model.jacobian_pattern();
@@ -275,13 +319,18 @@ impl Transcription {
                 }
             }
         }
+        entries
+    }
+
+    /// Fills the Jacobian structure (its capacity was reserved by `allocate`).
+    fn build_jacobian_structure(&mut self) {
+        let (nx, nz) = (self.nx, self.nz);
         for k in 0..self.nodes - 1 {
-            for &(i, l) in &entries {
+            for &(i, l) in &self.defect_entries {
                 self.jac_rows.push(k * nx + i);
                 self.jac_cols.push(self.local_to_global(k, l));
             }
         }
-        self.defect_entries = entries;
         if self.problem.terminal == Terminal::Constraint {
             let base = (self.nodes - 1) * nz;
             for i in 0..nx {
@@ -302,18 +351,25 @@ impl Transcription {
         }
     }
 
-    fn build_hessian_structure(&mut self) {
+    /// Lower-triangle entries `(i, j)` of a node's Hessian block (`nz x nz`).
+    fn node_hessian_pattern(&self) -> Vec<(usize, usize)> {
         let nz = self.nz;
-        let w = 2 * nz + 1;
         let model_pattern = self.problem.model.hessian_pattern();
-        self.node_hess_entries = (0..nz)
+        (0..nz)
             .flat_map(|i| (0..=i).map(move |j| (i, j)))
             .filter(|&(i, j)| i == j || model_pattern[i * nz + j])
-            .collect();
-        self.interval_hess_entries = match self.scheme {
+            .collect()
+    }
+
+    /// Lower-triangle entries `(i, j)` of an interval's Hessian block (`W x W`).
+    fn interval_hessian_pattern(&self) -> Vec<(usize, usize)> {
+        let nz = self.nz;
+        let w = 2 * nz + 1;
+        match self.scheme {
             Scheme::HermiteSimpson => {
                 // C' H_g C through the midpoint, H_g = model Hessian + cost diagonal; the dT
                 // row is kept dense.
+                let model_pattern = self.problem.model.hessian_pattern();
                 let c = self.midpoint_pattern(&self.problem.model.jacobian_pattern());
                 let hg: Vec<bool> = (0..nz * nz)
                     .map(|e| {
@@ -330,8 +386,17 @@ impl Transcription {
             }
             Scheme::Trapezoidal => (0..2 * nz).map(|j| (w - 1, j)).collect(),
             Scheme::Euler => (0..nz).map(|j| (w - 1, j)).collect(),
-        };
+        }
+    }
+
+    /// Builds the Hessian structure and the index maps of the node and interval blocks
+    /// (fallibly: their sizes grow with `nodes`).
+    fn build_hessian_structure(&mut self, sizes: &Sizes) -> Result<(), ProblemError> {
+        let nz = self.nz;
         let mut index: HashMap<(usize, usize), usize> = HashMap::new();
+        index
+            .try_reserve(sizes.hess_max)
+            .map_err(|_| sizes.allocation_failed())?;
         let mut add = |r: usize, c: usize, rows: &mut Vec<usize>, cols: &mut Vec<usize>| {
             let (r, c) = if r >= c { (r, c) } else { (c, r) };
             *index.entry((r, c)).or_insert_with(|| {
@@ -340,25 +405,31 @@ impl Transcription {
                 rows.len() - 1
             })
         };
-        let (mut rows, mut cols) = (vec![], vec![]);
-        let mut node_map = Vec::with_capacity(self.nodes * self.node_hess_entries.len());
+        let (mut rows, mut cols) = (
+            sizes.reserved(sizes.hess_max)?,
+            sizes.reserved(sizes.hess_max)?,
+        );
+        let mut node_map = sizes.reserved(self.nodes * self.node_hess_entries.len())?;
         for k in 0..self.nodes {
             for &(i, j) in &self.node_hess_entries {
                 node_map.push(add(k * nz + i, k * nz + j, &mut rows, &mut cols));
             }
         }
         let mut interval_map =
-            Vec::with_capacity((self.nodes - 1) * self.interval_hess_entries.len());
+            sizes.reserved((self.nodes - 1) * self.interval_hess_entries.len())?;
         for k in 0..self.nodes - 1 {
             for &(i, j) in &self.interval_hess_entries {
                 let (gi, gj) = (self.local_to_global(k, i), self.local_to_global(k, j));
                 interval_map.push(add(gi, gj, &mut rows, &mut cols));
             }
         }
+        rows.shrink_to_fit();
+        cols.shrink_to_fit();
         self.hess_rows = rows;
         self.hess_cols = cols;
         self.node_hess_map = node_map;
         self.interval_hess_map = interval_map;
+        Ok(())
     }
 
     /// Structural pattern of `C = d(x_c, u_c)/d(z_k, z_{k+1}, dT)` (`nz x W`) from the
@@ -398,7 +469,7 @@ impl Transcription {
         self.n - 1
     }
 
-    /// The primal initial guess of ballbot.md 6.6 / quadrotor.md 5.5.
+    /// The primal initial guess of docs/ballbot.md 6.6 / docs/quadrotor.md 5.5.
     pub fn initial_guess(&self, guess: Guess) -> Vec<f64> {
         let (nx, nz, nodes) = (self.nx, self.nz, self.nodes);
         let mut y = vec![0.0; self.n];
@@ -431,30 +502,52 @@ impl Transcription {
         format!("obstacle {}, node {}", q % no, q / no)
     }
 
-    /// Largest absolute defect entry, `max_k ||zeta_k||_inf`.
+    /// Largest absolute defect entry, `max_k ||zeta_k||_inf`; NaN if any entry is NaN.
     pub fn max_defect(&mut self, y: &[f64]) -> f64 {
         let mut g = vec![0.0; self.m];
         self.constraints(y, &mut g);
         g[..self.terminal_row0()]
             .iter()
-            .fold(0.0, |a, v| a.max(v.abs()))
+            .fold(0.0, |a, v| nan_max(a, v.abs()))
     }
 
-    /// `||x_{N-1} - x_goal||_inf`.
+    /// `||x_{N-1} - x_goal||_inf`; NaN if any entry is NaN.
     pub fn terminal_error(&self, y: &[f64]) -> f64 {
         let base = (self.nodes - 1) * self.nz;
         (0..self.nx)
             .map(|i| (y[base + i] - self.problem.x_goal[i]).abs())
-            .fold(0.0, f64::max)
+            .fold(0.0, nan_max)
     }
 
-    /// Violation of every constraint row at `y` (0 where satisfied).
+    /// Violation of every constraint row at `y` (0 where satisfied, NaN where `g` is NaN).
     pub fn row_violations(&mut self, y: &[f64]) -> Vec<f64> {
         let mut g = vec![0.0; self.m];
         self.constraints(y, &mut g);
         (0..self.m)
-            .map(|r| (self.g_lo[r] - g[r]).max(g[r] - self.g_hi[r]).max(0.0))
+            .map(|r| violation(self.g_lo[r], g[r], self.g_hi[r]))
             .collect()
+    }
+
+    /// Violation of every variable bound at `y` (0 where satisfied, NaN where `y` is NaN).
+    pub fn variable_violations(&self, y: &[f64]) -> Vec<f64> {
+        (0..self.n)
+            .map(|i| violation(self.y_lo[i], y[i], self.y_hi[i]))
+            .collect()
+    }
+
+    /// Name of variable `i`, e.g. `"node 99, th_x"` or `"dT"`.
+    pub fn variable_name(&self, i: usize) -> String {
+        if i == self.dt_index() {
+            return "dT".into();
+        }
+        let (k, j) = (i / self.nz, i % self.nz);
+        let model = &self.problem.model;
+        let name = if j < self.nx {
+            model.state_names()[j]
+        } else {
+            model.input_names()[j - self.nx]
+        };
+        format!("node {k}, {name}")
     }
 
     fn z<'a>(&self, y: &'a [f64], k: usize) -> &'a [f64] {
@@ -570,6 +663,24 @@ impl Transcription {
         } else {
             self.problem.r_diag[i - self.nx]
         }
+    }
+}
+
+/// `max(a, b)`, but NaN if either is NaN (`f64::max` drops NaN).
+fn nan_max(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() {
+        f64::NAN
+    } else {
+        a.max(b)
+    }
+}
+
+/// How far `v` lies outside `[lo, hi]`: 0 inside, NaN if `v` is NaN.
+fn violation(lo: f64, v: f64, hi: f64) -> f64 {
+    if v.is_nan() {
+        f64::NAN
+    } else {
+        (lo - v).max(v - hi).max(0.0)
     }
 }
 

@@ -1,4 +1,4 @@
-//! quadrotor.md 5.6 check values, the layout of ballbot.md 6, the initial guesses, and the
+//! docs/quadrotor.md 5.6 check values, the layout of docs/ballbot.md 6, the initial guesses, and the
 //! defects of each scheme on trajectories it integrates exactly.
 
 mod common;

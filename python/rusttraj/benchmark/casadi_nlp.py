@@ -1,5 +1,5 @@
 """The ballbot benchmark NLP written independently in CasADi (optional extra
-`rusttraj[peers]`): the dynamics symbolically from ballbot.md section 4 (M, h, dV/dq,
+`rusttraj[peers]`): the dynamics symbolically from docs/ballbot.md section 4 (M, h, dV/dq,
 S(q) u, the Schur-complement solve) and the transcription from section 6, with rusttraj's
 variable layout and constraint-row order so that both NLPs can be compared row by row."""
 
@@ -40,7 +40,7 @@ def _solve3(m: Any, b: Any) -> Any:
 
 
 def ballbot_dynamics(params: dict[str, float]) -> ca.Function:
-    """`f(x, u)` of the ballbot as a CasADi SX Function (ballbot.md 4.1-4.3)."""
+    """`f(x, u)` of the ballbot as a CasADi SX Function (docs/ballbot.md 4.1-4.3)."""
     x, u = ca.SX.sym("x", 10), ca.SX.sym("u", 3)
     p = params
     jx = p["I_xx"] + p["m_t"] * p["l"] ** 2

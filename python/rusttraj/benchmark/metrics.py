@@ -1,4 +1,4 @@
-"""Per-run quantities that identify a local minimum (ballbot.md 6.8): which side each
+"""Per-run quantities that identify a local minimum (docs/ballbot.md 6.8): which side each
 obstacle was passed on, max |yaw|, and the number of active bounds."""
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """`rusttraj bench peers`: the same ballbot NLP solved by CasADi + IPOPT (exact Hessian,
 MUMPS) and by rusttraj's IPOPT and SQP, timed in the same process.
 
-Fairness: CasADi's dynamics must match rusttraj's at the spec's test points (ballbot.md
+Fairness: CasADi's dynamics must match rusttraj's at the spec's test points (docs/ballbot.md
 5.1) to 1e-12, and its objective and constraint rows must match rusttraj's at two points,
 before anything is timed; both use the same variable layout, bounds and initial guess
 (linear), and the same IPOPT options (tol = constr_viol_tol = 1e-6, acceptable_iter = 0,
@@ -28,8 +28,8 @@ INSTALL_HINT = (
 )
 TOL = 1e-6
 MAX_ITER = 3000
-SAME_OBJECTIVE_RTOL = 1e-5  # ballbot.md 6.9
-# ballbot.md 5.1: (x, u, f).
+SAME_OBJECTIVE_RTOL = 1e-5  # docs/ballbot.md 6.9
+# docs/ballbot.md 5.1: (x, u, f).
 TEST_POINTS = (
     (
         [0.0] * 10,

@@ -20,7 +20,7 @@ from .findings import findings
 from .store import NAMES, Store, StoreError
 
 GENERIC_TABLE_MAX_ROWS = 40
-# quadrotor.md 6.3: from N = 25 on, J above 55 is another local optimum (e.g. a flip).
+# docs/quadrotor.md 6.3: from N = 25 on, J above 55 is another local optimum (e.g. a flip).
 QUADROTOR_OTHER_OPTIMUM = 55.0
 QUADROTOR_REFERENCE_NODES = 25
 
@@ -183,7 +183,7 @@ def _verification(runs: list[dict[str, Any]]) -> list[Block]:
     return [
         Block(
             "p",
-            "**Verification results: solution time (s)**, zero initialisation (objective in parentheses; from N = 25 on, J > 55 is a different local optimum, quadrotor.md 6.3).",
+            "**Verification results: solution time (s)**, zero initialisation (objective in parentheses; from N = 25 on, J > 55 is a different local optimum, docs/quadrotor.md 6.3).",
         ),
         _table(headers, rows),
     ]
