@@ -63,7 +63,7 @@ fn metrics_propagate_nan() {
 
 #[test]
 fn variable_violations_measure_the_bounds() {
-    let mut t = Transcription::new(goto(), Scheme::Trapezoidal, 11).unwrap();
+    let t = Transcription::new(goto(), Scheme::Trapezoidal, 11).unwrap();
     let mut y = t.initial_guess(Guess::Zero);
     let (lo, hi) = t.variable_bounds();
     let dt = t.n() - 1;
