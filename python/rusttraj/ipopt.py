@@ -3,7 +3,15 @@ preallocated numpy array."""
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import os
+import signal
+import sys
+import tempfile
+import threading
 import time
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import cyipopt
@@ -53,6 +61,7 @@ class _Callbacks:
             "hessian": 0.0,
         }
         self.iterations = 0
+        self.interrupted = False
 
     def objective(self, y: np.ndarray) -> float:
         t0 = time.perf_counter()
@@ -92,14 +101,121 @@ class _Callbacks:
 
     def intermediate(self, alg_mod: int, iter_count: int, *args: Any) -> bool:
         self.iterations = iter_count
-        return True
+        return not self.interrupted
+
+
+@contextlib.contextmanager
+def _captured_stdout() -> Iterator[Callable[[], str]]:
+    """Redirects file descriptor 1 into a temporary file and yields `read()`, which returns
+    what was written since the previous call. IPOPT explains a rejected option only there."""
+    sys.stdout.flush()
+    libc = ctypes.CDLL(None)
+    with tempfile.TemporaryFile() as tmp:
+        saved = os.dup(1)
+        os.dup2(tmp.fileno(), 1)
+        pos = 0
+
+        def read() -> str:
+            nonlocal pos
+            libc.fflush(None)
+            tmp.seek(pos)
+            data = tmp.read()
+            pos += len(data)
+            return data.decode("utf-8", "replace")
+
+        try:
+            yield read
+        finally:
+            libc.fflush(None)
+            os.dup2(saved, 1)
+            os.close(saved)
+
+
+def _candidates(key: str, value: Any) -> list[Any]:
+    """The values to offer IPOPT for `options[key] = value`: numbers as Python int and float
+    (IPOPT has separate integer and real options; the right one is accepted), strings as is."""
+    if isinstance(value, (bool, np.bool_)):
+        raise ValueError(
+            f"options[{key!r}]: expected a number or a string, got {value!r} "
+            "(IPOPT's switches take 'yes' or 'no')"
+        )
+    if isinstance(value, str):
+        return [value]
+    if isinstance(value, (int, np.integer)):
+        return [int(value), float(value)]
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        return [v, int(v)] if v.is_integer() and abs(v) < 2**31 else [v]
+    raise ValueError(f"options[{key!r}]: expected a number or a string, got {type(value).__name__}")
+
+
+def _set_options(nlp: Any, settings: dict[str, Any]) -> None:
+    """Sets IPOPT options, converting numpy scalars and int/float to the option's type.
+    ValueError naming the option and IPOPT's reason if IPOPT rejects it."""
+    with _captured_stdout() as captured:
+        for key, value in settings.items():
+            if not isinstance(key, str):
+                raise ValueError(f"options: keys must be IPOPT option names, got {key!r}")
+            reasons = []
+            for v in _candidates(key, value):
+                try:
+                    nlp.add_option(key, v)
+                    break
+                except (TypeError, ValueError, OverflowError) as exc:
+                    reasons.append((captured().strip().splitlines() or [str(exc)])[0])
+            else:
+                # Prefer the reason given for the value in the option's own type.
+                reason = next((r for r in reasons if "of type" not in r), reasons[0])
+                raise ValueError(
+                    f"options[{key!r}]: IPOPT rejected {value!r}: {reason} "
+                    "(see IPOPT's options reference)"
+                )
+            captured()
+
+
+def check_options(options: dict[str, Any]) -> None:
+    """Checks IPOPT `options` (names, types, ranges) on a one-variable problem, without
+    solving; ValueError as `solve_ipopt` would raise."""
+
+    class _Probe:
+        def objective(self, y: np.ndarray) -> float:
+            return 0.0
+
+        def gradient(self, y: np.ndarray) -> np.ndarray:
+            return np.zeros(1)
+
+    nlp = cyipopt.Problem(n=1, m=0, problem_obj=_Probe(), lb=[0.0], ub=[1.0])
+    _set_options(nlp, dict(options))
+
+
+@contextlib.contextmanager
+def _ctrl_c_stops(cb: _Callbacks) -> Iterator[None]:
+    """While IPOPT runs, Ctrl-C (SIGINT) asks it to stop after the current iteration (the
+    result then has status "interrupted") instead of raising KeyboardInterrupt through
+    the C library. Only in the main thread, and not where SIGINT is ignored (the benchmark
+    workers ignore it, their coordinator handles it)."""
+    usable = threading.current_thread() is threading.main_thread()
+    previous = signal.getsignal(signal.SIGINT) if usable else None
+    if not usable or previous in (signal.SIG_IGN, None):
+        yield
+        return
+
+    def handler(_signum: int, _frame: Any) -> None:
+        cb.interrupted = True
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def solve_ipopt(
     tr: Any, y0: np.ndarray, tol: float, max_iter: int, options: dict[str, Any]
 ) -> dict[str, Any]:
     """Runs IPOPT (exact Hessian, MUMPS) from `y0`. Returns a dict of results; never raises
-    for a solver failure. Raises ValueError for an option IPOPT rejects."""
+    for a solver failure (Ctrl-C gives status "interrupted"). Raises ValueError for an
+    option IPOPT rejects."""
     cb = _Callbacks(tr)
     y_lo, y_hi = tr.variable_bounds()
     g_lo, g_hi = tr.constraint_bounds()
@@ -115,24 +231,22 @@ def solve_ipopt(
         "sb": "yes",
     }
     settings.update(options)
-    for key, value in settings.items():
-        try:
-            nlp.add_option(key, value)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(
-                f"options[{key!r}]: IPOPT rejected {value!r} ({exc}); see IPOPT's options reference"
-            ) from None
+    _set_options(nlp, settings)
     t0 = time.perf_counter()
-    y, info = nlp.solve(np.asarray(y0, dtype=np.float64).copy())
+    with _ctrl_c_stops(cb):
+        y, info = nlp.solve(np.asarray(y0, dtype=np.float64).copy())
     wall = time.perf_counter() - t0
     status = int(info["status"])
     if status == -12:
         raise ValueError(f"options: IPOPT rejected an option ({info['status_msg']!r})")
     callbacks = sum(cb.times.values())
     timings = {**cb.times, "ipopt_internal": max(wall - callbacks, 0.0)}
+    name = STATUS_NAMES.get(status, f"status_{status}")
+    if cb.interrupted and status == 5:
+        name = "interrupted"
     return {
         "y": np.asarray(y),
-        "status": STATUS_NAMES.get(status, f"status_{status}"),
+        "status": name,
         "success": status == 0,
         "iterations": cb.iterations,
         "objective": float(info["obj_val"]),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from os import PathLike
 from typing import Any
 
 import numpy as np
@@ -48,6 +49,12 @@ class Solution:
         self._violations = np.concatenate(
             [np.asarray(tr.row_violations(self.y)), np.asarray(tr.variable_violations(self.y))]
         )
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle and copy support: everything but the Rust NLP, which is rebuilt on use."""
+        state = self.__dict__.copy()
+        state.pop("_tr", None)
+        return state
 
     @property
     def transcription(self) -> Any:
@@ -184,6 +191,42 @@ class Solution:
             "multipliers": None if self.multipliers is None else self.multipliers.tolist(),
             "stats": dict(self.stats),
         }
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The node values by name: `t`, then every state and input (the model's names)."""
+        names = ["t", *self.problem.model.state_names, *self.problem.model.input_names]
+        if len(set(names)) != len(names):
+            raise ValueError(f"columns: the model's state and input names repeat: {names}")
+        values = np.column_stack([self.t, self.x, self.u])
+        return {name: values[:, i] for i, name in enumerate(names)}
+
+    def to_csv(self, path: str | PathLike[str]) -> None:
+        """Writes the nodes as CSV: a header of column names (`columns()`), one row per
+        node, floats with 17 significant digits (they read back exactly)."""
+        cols = self.columns()
+        np.savetxt(
+            path,
+            np.column_stack(list(cols.values())),
+            fmt="%.17g",
+            delimiter=",",
+            header=",".join(cols),
+            comments="",
+        )
+
+    def to_npz(self, path: str | PathLike[str]) -> None:
+        """Writes the nodes as a NumPy `.npz` archive: one array per column name
+        (`columns()`), plus `state_names`, `input_names`, `status` and `objective`."""
+        cols = self.columns()
+        extra = {
+            "state_names": np.array(self.problem.model.state_names),
+            "input_names": np.array(self.problem.model.input_names),
+            "status": np.array(self.status),
+            "objective": np.array(self.objective),
+        }
+        clash = sorted(set(cols) & set(extra))
+        if clash:
+            raise ValueError(f"to_npz: the model names a state or input {clash[0]!r}")
+        np.savez(path, **cols, **extra)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Solution:

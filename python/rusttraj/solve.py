@@ -30,7 +30,10 @@ def solve(
     `init` is "zero", "linear" or a previous `Solution` of the same size (the paper's
     incremental initialisation: its whole decision vector, dT included, primal only).
     `max_iter` defaults to 3000 for IPOPT and 1000 major iterations for the SQP; `options`
-    are passed to the solver. A solver failure returns a Solution with `success = False`.
+    are passed to the solver (numbers are converted to the type IPOPT expects); `tol` and
+    `max_iter` are set only by their arguments, and the same keys in `options` raise
+    ValueError. A solver failure returns a Solution with `success = False`; Ctrl-C stops
+    either solver with status "interrupted".
     """
     if not isinstance(problem, Problem):
         raise TypeError("problem: expected a rusttraj Problem (e.g. rt.tasks.ballbot('goto'))")
@@ -42,6 +45,12 @@ def solve(
     if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
         raise ValueError(f"max_iter: expected a positive integer, got {max_iter!r}")
     options = dict(options or {})
+    for key in ("tol", "max_iter"):
+        if key in options:
+            raise ValueError(
+                f"options[{key!r}]: pass it as the {key} argument (solve(..., {key}=...)), "
+                "not in options"
+            )
     t0 = time.perf_counter()
     tr = problem.transcribe(scheme, nodes)
     setup_time = time.perf_counter() - t0

@@ -170,13 +170,9 @@ class PlanTable:
     """`x*(t), u*(t), A(t), B(t)` of a plan, from its interpolant and the Rust Jacobians."""
 
     def __init__(self, sol: Any, model: Model | None = None) -> None:
-        self.model = model or sol.problem.model
-        nx, nu = self.model.nx, self.model.nu
-        self.nx, self.nu = nx, nu
-        self.T = float(sol.T)
-        self.n = int(sol.nodes) - 1
-        self.h = self.T / self.n
-        core = self.model._core
+        model = model or sol.problem.model
+        core = model._core
+        T, n = float(sol.T), int(sol.nodes) - 1
 
         def sample(times: np.ndarray) -> np.ndarray:
             xs, us = sol.interpolate(times)
@@ -187,9 +183,24 @@ class PlanTable:
             k = xs.shape[0]
             return np.hstack([xs, us, np.reshape(a, (k, -1)), np.reshape(b, (k, -1))])
 
-        self.table = Piecewise.fit(self.h, self.n, sample)
-        self._split = np.cumsum([nx, nu, nx * nx])
+        self._set(model, T, Piecewise.fit(T / n, n, sample))
+
+    def _set(self, model: Model, T: float, table: Piecewise) -> None:
+        self.model = model
+        self.nx, self.nu = model.nx, model.nu
+        self.T = T
+        self.n = table.n
+        self.h = table.h
+        self.table = table
+        self._split = np.cumsum([self.nx, self.nu, self.nx * self.nx])
         self._defect: Piecewise | None = None
+
+    @classmethod
+    def from_table(cls, model: Model, T: float, table: Piecewise) -> PlanTable:
+        """A plan from its stored polynomial table (as `Controller.from_dict` reads it)."""
+        plan = cls.__new__(cls)
+        plan._set(model, float(T), table)
+        return plan
 
     @property
     def defect(self) -> Piecewise:
@@ -320,6 +331,83 @@ class Controller:
         elif self.affine:
             us = us - self.k0(t)
         return us + self.K(t) @ (xs - np.asarray(x, dtype=np.float64))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-friendly form (floats round-trip exactly through JSON): the model by name
+        and parameters, the polynomial tables of the plan, `S`, `K` and `k0`, the weights
+        and the status. `Controller.from_dict` rebuilds a controller whose `u(t, x)` is
+        bit-for-bit the same, without the plan's solution or a solver."""
+
+        def table(p: Piecewise | None) -> Any:
+            return None if p is None else p.coeffs.tolist()
+
+        def array(a: np.ndarray | None) -> Any:
+            return None if a is None else np.asarray(a).tolist()
+
+        model = self.plan.model
+        return {
+            "model": {"name": model.name, "params": model.params},
+            "T": self.T,
+            "plan_T": self.plan.T,
+            "h": self.plan.h,
+            "plan": table(self.plan.table),
+            "S": table(self._S),
+            "K": table(self._K),
+            "k0": table(self._k0),
+            "Q": array(self.Q),
+            "R": array(self.R),
+            "Qf": array(self.Qf),
+            "status": self.status,
+            "failure_time": self.failure_time,
+            "t_grid": array(self.t_grid),
+            "S_grid": array(self.S_grid),
+            "K_grid": array(self.K_grid),
+            "u_goal": array(self.u_goal),
+            "qf_source": self.qf_source,
+            "nfev": self.nfev,
+            "affine": self.affine,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Controller:
+        """Inverse of `to_dict`."""
+        models = {m._name: m for m in Model.__subclasses__()}
+        name = d["model"]["name"]
+        if name not in models:
+            raise ValueError(f"model: unknown model {name!r}; allowed: {', '.join(models)}")
+        model = models[name](params=d["model"]["params"])
+        nx, nu = model.nx, model.nu
+        h = float(d["h"])
+
+        def table(v: Any) -> Piecewise | None:
+            return None if v is None else Piecewise(h, np.asarray(v, dtype=np.float64))
+
+        def array(v: Any, shape: tuple[int, ...]) -> np.ndarray:
+            return np.asarray(v, dtype=np.float64).reshape(shape)
+
+        plan = table(d["plan"])
+        if plan is None:
+            raise ValueError("plan: missing")
+        fail = d["failure_time"]
+        return cls(
+            plan=PlanTable.from_table(model, d["plan_T"], plan),
+            Q=array(d["Q"], (nx, nx)),
+            R=array(d["R"], (nu, nu)),
+            Qf=array(d["Qf"], (nx, nx)),
+            T=float(d["T"]),
+            status=str(d["status"]),
+            failure_time=None if fail is None else float(fail),
+            t_grid=array(d["t_grid"], (-1,)),
+            S_grid=array(d["S_grid"], (-1, nx, nx)),
+            K_grid=array(d["K_grid"], (-1, nu, nx)),
+            u_goal=None if d["u_goal"] is None else array(d["u_goal"], (nu,)),
+            qf_source=str(d["qf_source"]),
+            nfev=int(d["nfev"]),
+            affine=bool(d["affine"]),
+            _S=table(d["S"]),
+            _K=table(d["K"]),
+            _k0=table(d["k0"]),
+        )
 
     def __repr__(self) -> str:
         fail = "" if self.failure_time is None else f", failure_time={self.failure_time:.4g}"

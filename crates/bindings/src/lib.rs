@@ -15,6 +15,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<nlp::PyTranscription>()?;
     m.add_function(wrap_pyfunction!(nlp::task_fields, m)?)?;
     m.add_function(wrap_pyfunction!(sqp::solve_sqp, m)?)?;
+    m.add_function(wrap_pyfunction!(sqp::check_sqp_options, m)?)?;
     m.add(
         "SCHEME_NAMES",
         rusttraj_transcription::SCHEME_NAMES.to_vec(),

@@ -115,6 +115,14 @@ impl Model {
         build_model(name, &params.unwrap_or_default())
     }
 
+    /// Pickle and copy support: the model is rebuilt from its name and all its parameters.
+    fn __getnewargs__(&self) -> (&'static str, HashMap<&'static str, f64>) {
+        (
+            self.inner.name(),
+            self.inner.parameters().into_iter().collect(),
+        )
+    }
+
     /// The model's name.
     #[getter]
     fn name(&self) -> &'static str {

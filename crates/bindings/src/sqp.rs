@@ -27,6 +27,25 @@ fn option_value(name: &str, value: &Bound<'_, PyAny>) -> PyResult<OptionValue> {
     }
 }
 
+/// The SQP solver with `options` (settings by name) applied and checked.
+fn solver_from(options: &Bound<'_, PyDict>) -> PyResult<SqpSolver> {
+    let mut settings = SqpSettings::default();
+    for (key, value) in options.iter() {
+        let name: String = key.extract()?;
+        settings
+            .set_option(&name, option_value(&name, &value)?)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    }
+    SqpSolver::new(settings).map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
+/// Checks SQP `options` without solving: ValueError naming a bad option and the allowed
+/// values, as `solve_sqp` would raise.
+#[pyfunction]
+pub fn check_sqp_options(options: &Bound<'_, PyDict>) -> PyResult<()> {
+    solver_from(options).map(|_| ())
+}
+
 /// Solves `tr` with the Rust SQP from `y0`; `options` are SQP settings by name. Returns a
 /// dict of results. The GIL is released during the solve; Ctrl-C (checked once per major
 /// iteration) ends it with status "interrupted".
@@ -44,14 +63,7 @@ pub fn solve_sqp<'py>(
             y0.len()
         )));
     }
-    let mut settings = SqpSettings::default();
-    for (key, value) in options.iter() {
-        let name: String = key.extract()?;
-        settings
-            .set_option(&name, option_value(&name, &value)?)
-            .map_err(|e| PyValueError::new_err(e.to_string()))?;
-    }
-    let mut solver = SqpSolver::new(settings).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let mut solver = solver_from(options)?;
     let interrupted = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&interrupted);
     solver.set_callback(move |_info| {
