@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
+from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -28,8 +31,6 @@ def _demo(_args: argparse.Namespace) -> int:
 
 def _stabilise_and_plot(sol: object, out_dir: str) -> None:
     """TVLQR around the plan, closed- and open-loop simulation, figures into `out_dir`."""
-    from pathlib import Path
-
     from . import plot
     from .simulate import accuracy, simulate
     from .tvlqr import tvlqr
@@ -55,19 +56,69 @@ def _stabilise_and_plot(sol: object, out_dir: str) -> None:
     print(f"  figures       {out}/states.png, controls.png, gains.png, path.png")
 
 
+# What `rusttraj solve --verbose` sets per solver.
+VERBOSE_OPTIONS: dict[str, dict[str, object]] = {
+    "ipopt": {"print_level": 5},
+    "sqp": {"verbose": True},
+}
+
+
+def _option(text: str) -> tuple[str, object]:
+    """`KEY=VALUE` of `--options`: VALUE as an int, a float, true/false, else a string."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    value: object = raw
+    if raw.lower() in ("true", "false"):
+        value = raw.lower() == "true"
+    else:
+        for convert in (int, float):
+            try:
+                value = convert(raw)
+                break
+            except ValueError:
+                continue
+    return key, value
+
+
+def _check_writable(path: str, what: str) -> None:
+    """OSError unless a file `path` can be created (checked before a long solve)."""
+    p = Path(path)
+    if p.is_dir():
+        raise OSError(f"{what} {path}: is a directory")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise OSError(f"{what} {path}: no such directory {parent}")
+    if not os.access(parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise OSError(f"{what} {path}: not writable")
+
+
 def _solve(args: argparse.Namespace) -> int:
     import json
 
     from .solve import solve
     from .tasks import by_name
 
+    problem = by_name(args.task)
+    if args.json:
+        _check_writable(args.json, "--json")
+    if args.plot:
+        Path(args.plot).mkdir(parents=True, exist_ok=True)
+        _check_writable(str(Path(args.plot) / "states.png"), "--plot")
+    options = dict(VERBOSE_OPTIONS[args.solver]) if args.verbose else {}
+    for key, value in args.options or []:
+        if key in ("tol", "max_iter"):
+            raise ValueError(f"--options {key}=...: use --{key.replace('_', '-')} instead")
+        options[key] = value
     sol = solve(
-        by_name(args.task),
+        problem,
         scheme=args.scheme,
         nodes=args.nodes,
         solver=args.solver,
         init=args.init,
         tol=args.tol,
+        max_iter=args.max_iter,
+        options=options,
     )
     print(sol.summary())
     if args.plot:
@@ -168,7 +219,10 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _positive(text: str) -> int:
-    value = int(text)
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text}")
     return value
@@ -192,9 +246,16 @@ def _study_arguments(p: argparse.ArgumentParser) -> None:
     p.set_defaults(func=_bench_study)
 
 
+class _Parser(argparse.ArgumentParser):
+    """Argument errors as one `rusttraj: error:` line with exit code 2, like all errors."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"rusttraj: error: {message} (see `{self.prog} --help`)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `rusttraj` command."""
-    parser = argparse.ArgumentParser(prog="rusttraj", description=__doc__)
+    parser = _Parser(prog="rusttraj", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help="print the ballbot's upright linearisation")
     demo.set_defaults(func=_demo)
@@ -210,6 +271,24 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--solver", default="ipopt", choices=["ipopt", "sqp"])
     solve.add_argument("--init", default="linear", choices=["zero", "linear"])
     solve.add_argument("--tol", type=float, default=1e-6)
+    solve.add_argument(
+        "--max-iter",
+        type=_positive,
+        help="iteration limit (default: 3000 for IPOPT, 1000 major iterations for the SQP)",
+    )
+    solve.add_argument(
+        "--options",
+        nargs="+",
+        type=_option,
+        metavar="KEY=VALUE",
+        help="solver options, e.g. mu_strategy=adaptive (IPOPT) or hessian=bfgs (SQP); "
+        "numbers and true/false are converted",
+    )
+    solve.add_argument(
+        "--verbose",
+        action="store_true",
+        help="print the solver's iterations (IPOPT print_level 5, SQP verbose)",
+    )
     solve.add_argument("--json", help="save the solution (lossless JSON) to this file")
     solve.add_argument(
         "--plot", metavar="DIR", help="stabilise with TVLQR, simulate, and save figures to DIR"
@@ -276,4 +355,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `rusttraj` command."""
     args = build_parser().parse_args(argv)
-    return int(args.func(args))
+    try:
+        return int(args.func(args))
+    except (ValueError, TypeError, OSError, MemoryError) as exc:
+        # Bad input met past the parser (task names, sizes, options, files): one line.
+        return _fail(_message(exc))
+
+
+def _message(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.strerror and exc.filename:
+        return f"{exc.filename}: {exc.strerror}"
+    return str(exc) or type(exc).__name__

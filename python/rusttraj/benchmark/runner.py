@@ -1,6 +1,8 @@
 """Executes a spec: runs not yet in the store go to worker processes (or a Dask cluster),
 each finished run is appended to the store at once, and incremental runs are submitted as
-soon as their predecessors are stored. Re-running resumes: stored keys are skipped."""
+soon as their predecessors are stored. Re-running resumes: stored runs are skipped, except
+those a worker failed to finish. Each run is claimed in the store before it is submitted,
+so that coordinators sharing a directory split the runs instead of repeating them."""
 
 from __future__ import annotations
 
@@ -19,6 +21,8 @@ from .store import Store
 from .worker import execute, init_worker
 
 LOG_NAME = "worker.log"
+# Seconds between looks at the store while the remaining runs are another process's.
+POLL_INTERVAL = 1.0
 
 
 @dataclass
@@ -61,7 +65,7 @@ class _LocalPool:
             max_workers=self.jobs,
             mp_context=multiprocessing.get_context("spawn"),
             initializer=init_worker,
-            initargs=(str(self.log),),
+            initargs=(str(self.log), os.getpid()),
         )
 
     def submit(self, cfg: RunConfig, guess: dict | None, source: str | None) -> Any:
@@ -95,7 +99,10 @@ class _DaskPool:
                 "--scheduler needs dask.distributed: pip install 'rusttraj[dask]'"
             ) from None
         self.distributed = distributed
-        self.client = distributed.Client(address)
+        try:
+            self.client = distributed.Client(address)
+        except (OSError, ValueError, TypeError) as exc:
+            raise RuntimeError(f"--scheduler {address}: cannot connect ({exc})") from None
 
     def submit(self, cfg: RunConfig, guess: dict | None, source: str | None) -> Any:
         return self.client.submit(execute, asdict(cfg), guess, source, pure=False)
@@ -163,6 +170,7 @@ def run_study(
     `jobs` worker processes (default: all cores) or on the Dask scheduler at `scheduler`."""
     t0 = time.perf_counter()
     out = Path(out)
+    pool: Any = _DaskPool(scheduler) if scheduler else None
     store = Store.create(out)
     store.add_experiments(spec.experiments)
     configs = list({c.key: c for c in spec.runs(repeats)}.values())
@@ -173,24 +181,37 @@ def run_study(
     # Predecessors first, then the largest problems (better load balance at the end).
     pending.sort(key=lambda c: (c.key not in needed, c.init == "incremental", -c.nodes))
     bar = Progress(len(pending)) if progress and pending else None
-    pool: Any = (
-        _DaskPool(scheduler)
-        if scheduler
-        else _LocalPool(jobs or os.cpu_count() or 1, out / LOG_NAME)
-    )
+    if pool is None:
+        pool = _LocalPool(jobs or os.cpu_count() or 1, out / LOG_NAME)
     executed = failed = 0
     crashes: Counter[str] = Counter()
     in_flight: dict[Any, RunConfig] = {}
     try:
         while pending or in_flight:
+            elsewhere = False  # some ready run is being solved by another process
             for cfg in [c for c in pending if deps.ready(c, done)]:
+                state = store.claim(cfg.key)
+                if state == "busy":
+                    elsewhere = True
+                    continue
                 pending.remove(cfg)
+                if state == "done":  # stored by another process meanwhile
+                    done.add(cfg.key)
+                    if bar is not None:
+                        bar.update(f"{cfg.label}: stored by another process")
+                    continue
                 guess, source = (
                     deps.guess(cfg, store) if cfg.init == "incremental" else (None, None)
                 )
                 in_flight[pool.submit(cfg, guess, source)] = cfg
             if not in_flight:
-                raise RuntimeError("runs wait on predecessors that are not scheduled")
+                if not pending:
+                    break
+                if not elsewhere:
+                    raise RuntimeError("runs wait on predecessors that are not scheduled")
+                time.sleep(POLL_INTERVAL)  # the rest is another process's: wait for it
+                done |= store.keys()
+                continue
             for fut in pool.wait(in_flight):
                 cfg = in_flight.pop(fut)
                 try:
@@ -209,9 +230,11 @@ def run_study(
                     bar.update(f"{cfg.label}: {row['status']}", failed=not row["success"])
     except BaseException:
         pool.close(cancel=True)
+        store.release()
         store.close()
         raise
     pool.close(cancel=False)
+    store.release()
     store.close()
     return StudyResult(
         directory=out,

@@ -15,16 +15,19 @@ measurement settings. TOML form (`rusttraj bench run SPEC.toml`):
     solvers = ["ipopt", "sqp"]
     accuracy = true                  # TVLQR closed-loop MSE of converged plans
     time_limit = 30                  # s per solve (or per solver: { ipopt = 60, sqp = 10 })
-    [experiment.options.ipopt]       # solver options, per solver
-    max_iter = 3000
+    [experiment.options.ipopt]       # solver options, per solver (tol and max_iter are
+    mu_strategy = "adaptive"         # settings above, not options)
 
-A bad spec raises `SpecError` naming the key and its line.
+A bad spec raises `SpecError` naming the key and its line, when it is loaded: unknown
+keys and values, solver options the solver rejects, limits that are not finite, and
+sweeps larger than MAX_NODE_COUNTS node counts or MAX_RUNS runs.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 import re
 import tomllib
 from dataclasses import asdict, dataclass, field
@@ -45,6 +48,10 @@ PREVIOUS_TASK = {
     "ballbot/two_obstacles": "ballbot/one_obstacle",
     "ballbot/two_obstacles_bounds": "ballbot/two_obstacles",
 }
+# Size limits of a spec, checked before anything is expanded.
+MAX_NODE_COUNTS = 1000  # node counts in one experiment's `nodes`
+MAX_NODES = 100_000  # largest N of a run
+MAX_RUNS = 20_000  # runs of the whole spec
 # Keys allowed at the top level (as defaults) and in an experiment.
 SETTINGS = ("repeats", "tol", "max_iter", "accuracy", "time_limit")
 EXPERIMENT_KEYS = (
@@ -239,14 +246,25 @@ class _Checker:
                 raise self.fail(path, "start, stop and step must be integers")
             if step < 1:
                 raise self.fail(path, "step must be >= 1")
-            value = list(range(start, stop + 1, step))
+            sweep = range(start, stop + 1, step)
+            if len(sweep) > MAX_NODE_COUNTS:
+                raise self.fail(
+                    path,
+                    f"the range has {len(sweep)} node counts; at most {MAX_NODE_COUNTS} "
+                    "per experiment (use a larger step)",
+                )
+            value = list(sweep)
         if isinstance(value, int) and not isinstance(value, bool):
             value = [value]
         if not isinstance(value, list) or not value:
             raise self.fail(path, "expected a list of node counts or {start, stop, step}")
+        if len(value) > MAX_NODE_COUNTS:
+            raise self.fail(path, f"{len(value)} node counts; at most {MAX_NODE_COUNTS}")
         for v in value:
-            if isinstance(v, bool) or not isinstance(v, int) or v < 3:
-                raise self.fail(path, f"node counts must be integers >= 3, got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, int) or not 3 <= v <= MAX_NODES:
+                raise self.fail(
+                    path, f"node counts must be integers from 3 to {MAX_NODES}, got {v!r}"
+                )
         return tuple(value)
 
     def settings(self, table: dict[str, Any], path: tuple[Any, ...], base: dict) -> dict:
@@ -277,9 +295,16 @@ class _Checker:
         return out
 
     def positive(self, v: Any, path: tuple[Any, ...]) -> float:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
-            raise self.fail(path, f"expected a number > 0, got {v!r}")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < math.inf:
+            hint = " (leave the key out for no limit)" if path[-1:] == ("time_limit",) else ""
+            raise self.fail(path, f"expected a finite number > 0, got {v!r}{hint}")
         return float(v)
+
+    def solver_accepts(self, solver: str, options: dict, path: tuple[Any, ...]) -> None:
+        try:
+            OPTION_CHECKS[solver](options)
+        except ValueError as exc:
+            raise self.fail(path, str(exc)) from None
 
     def options(self, value: Any, path: tuple[Any, ...]) -> dict:
         if not isinstance(value, dict):
@@ -292,7 +317,23 @@ class _Checker:
             for k, v in opts.items():
                 if not isinstance(v, (bool, int, float, str)):
                     raise self.fail(path + (solver, k), "expected a number, string or boolean")
+                if k in ("tol", "max_iter"):
+                    raise self.fail(
+                        path + (solver, k), f"set {k} as an experiment setting, not an option"
+                    )
+                self.solver_accepts(solver, {k: v}, path + (solver, k))
+            self.solver_accepts(solver, dict(opts), path + (solver,))  # together
         return {s: dict(o) for s, o in value.items()}
+
+
+def _check_ipopt_options(options: dict[str, Any]) -> None:
+    from ..ipopt import check_options
+
+    check_options(options)
+
+
+# Per solver: ValueError naming the option unless the solver accepts all of `options`.
+OPTION_CHECKS = {"ipopt": _check_ipopt_options, "sqp": _core.check_sqp_options}
 
 
 def parse_spec(data: dict[str, Any], name: str = "spec", text: str | None = None) -> Spec:
@@ -357,7 +398,19 @@ def parse_spec(data: dict[str, Any], name: str = "spec", text: str | None = None
         if init_from is not None:
             _check_predecessors(ck, path, exp, next(e for e in experiments if e.name == init_from))
         experiments.append(exp)
+    runs = sum(_run_count(e) for e in experiments)
+    if runs > MAX_RUNS:
+        raise ck.fail(("experiment",), f"the spec expands to {runs} runs; at most {MAX_RUNS}")
     return Spec(name=name, experiments=tuple(experiments))
+
+
+def _run_count(e: Experiment) -> int:
+    """Runs of `e`, counted without expanding them."""
+    inits = sum(
+        len(e.tasks) if i != "incremental" else sum(t in PREVIOUS_TASK for t in e.tasks)
+        for i in e.inits
+    )
+    return inits * len(e.schemes) * len(e.nodes) * len(e.solvers)
 
 
 def _check_predecessors(ck: _Checker, path: tuple, exp: Experiment, source: Experiment) -> None:
@@ -382,6 +435,8 @@ def load_spec(path: str | Path) -> Spec:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise SpecError(f"{p}: cannot read the spec ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise SpecError(f"{p}: not UTF-8 text (byte {exc.start}); a spec is a TOML file") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

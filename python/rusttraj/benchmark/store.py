@@ -5,14 +5,24 @@ interrupted (Ctrl-C, a killed job, a crashed machine) keeps every run it finishe
 next invocation resumes from there; it is in the standard library (no extra dependency);
 and the results are queryable with any SQLite client (`sqlite3 DIR/results.sqlite
 "select task, solver, solve_time from runs"`). WAL mode lets `rusttraj report` read while
-a study is still writing. Only the coordinating process writes; workers return rows.
+a study is still writing. Only the coordinating processes write; workers return rows.
+
+Several coordinators (`rusttraj bench run` started twice on one directory) share a store:
+the schema is created in one write transaction, and a coordinator claims each run (table
+`claims`) before solving it, so that no run is solved twice. A claim whose process is gone
+(same host, process id and start time no longer running) is taken over. SQLite's WAL mode
+needs all processes on one host, so claims are only checked on this host.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import socket
 import sqlite3
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -70,12 +80,61 @@ class StoreError(RuntimeError):
     """The directory holds no usable rusttraj benchmark store."""
 
 
+# Runs stored with this status are solved again by the next invocation (a worker died).
+RETRY_STATUS = "worker_error"
+
+
 def _connect(path: Path) -> sqlite3.Connection:
-    con = sqlite3.connect(path, timeout=30.0)
+    # Autocommit; writes go through `_write`, which takes the write lock at BEGIN.
+    con = sqlite3.connect(path, timeout=60.0, isolation_level=None)
     con.row_factory = sqlite3.Row
     con.execute("PRAGMA journal_mode=WAL")
     con.execute("PRAGMA synchronous=NORMAL")
     return con
+
+
+@contextlib.contextmanager
+def _write(con: sqlite3.Connection) -> Iterator[None]:
+    """One write transaction, holding SQLite's write lock from its start (BEGIN IMMEDIATE),
+    so that a read-then-write (claims, schema) cannot interleave with another process."""
+    con.execute("BEGIN IMMEDIATE")
+    try:
+        yield
+    except BaseException:
+        con.execute("ROLLBACK")
+        raise
+    con.execute("COMMIT")
+
+
+def _process_token(pid: int) -> str | None:
+    """`host:pid:start time` of a running process on this host (None if none runs), so that
+    a reused process id does not look like the original process."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return None
+    except PermissionError:
+        pass
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as fh:
+            start = fh.read().rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        start = "?"
+    return f"{socket.gethostname()}:{pid}:{start}"
+
+
+_CLAIMS_TABLE = (
+    "CREATE TABLE IF NOT EXISTS claims (key TEXT PRIMARY KEY, owner TEXT NOT NULL, "
+    "pid INTEGER NOT NULL, claimed_at TEXT NOT NULL)"
+)
+
+
+def _claim_alive(owner: str, pid: int) -> bool:
+    """Whether the process that made a claim still runs (claims of other hosts count as
+    alive: they cannot be checked from here)."""
+    if owner.split(":", 1)[0] != socket.gethostname():
+        return True
+    return _process_token(pid) == owner
 
 
 class Store:
@@ -84,30 +143,44 @@ class Store:
     def __init__(self, con: sqlite3.Connection, path: Path) -> None:
         self.con = con
         self.path = path
+        self.owner = _process_token(os.getpid()) or f"{socket.gethostname()}:{os.getpid()}"
 
     @classmethod
     def create(cls, directory: str | Path) -> Store:
-        """Opens the store of `directory`, creating the directory and the store if needed."""
+        """Opens the store of `directory`, creating the directory and the store if needed
+        (safe when several processes do it at once)."""
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
         path = d / FILENAME
-        if path.exists():
-            return cls.open(d)
-        con = _connect(path)
-        with con:
-            con.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
-            con.execute(
-                "CREATE TABLE experiments (name TEXT PRIMARY KEY, kind TEXT NOT NULL, "
-                "title TEXT, spec TEXT NOT NULL, position INTEGER NOT NULL)"
-            )
-            cols = ", ".join(f"{c} {t}" for c, t in COLUMNS)
-            con.execute(f"CREATE TABLE runs ({cols})")
-            con.execute("CREATE INDEX runs_experiment ON runs (experiment)")
-            con.executemany(
-                "INSERT INTO meta VALUES (?, ?)",
-                [("format", FORMAT), ("schema_version", SCHEMA_VERSION)],
-            )
-        return cls(con, path)
+        try:
+            con = _connect(path)
+            with _write(con):
+                tables = {
+                    r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")
+                }
+                if not tables:
+                    cls._create_schema(con)
+                elif "meta" in tables:
+                    con.execute(_CLAIMS_TABLE)  # stores written before claims existed
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(f"{path}: not a rusttraj benchmark store ({exc})") from None
+        return cls._checked(con, d)
+
+    @staticmethod
+    def _create_schema(con: sqlite3.Connection) -> None:
+        con.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
+        con.execute(
+            "CREATE TABLE experiments (name TEXT PRIMARY KEY, kind TEXT NOT NULL, "
+            "title TEXT, spec TEXT NOT NULL, position INTEGER NOT NULL)"
+        )
+        cols = ", ".join(f"{c} {t}" for c, t in COLUMNS)
+        con.execute(f"CREATE TABLE runs ({cols})")
+        con.execute("CREATE INDEX runs_experiment ON runs (experiment)")
+        con.execute(_CLAIMS_TABLE)
+        con.executemany(
+            "INSERT INTO meta VALUES (?, ?)",
+            [("format", FORMAT), ("schema_version", SCHEMA_VERSION)],
+        )
 
     @classmethod
     def open(cls, directory: str | Path) -> Store:
@@ -123,14 +196,39 @@ class Store:
             raise StoreError(f"{d}: no benchmark results here; {expected}")
         try:
             con = _connect(path)
-            meta = dict(con.execute("SELECT key, value FROM meta").fetchall())
         except sqlite3.DatabaseError as exc:
             raise StoreError(
                 f"{path}: not a rusttraj benchmark store ({exc}); {expected}"
             ) from None
+        return cls._checked(con, d)
+
+    @classmethod
+    def _checked(cls, con: sqlite3.Connection, d: Path) -> Store:
+        """The store on `con` after checking its format, version and integrity."""
+        path = d / FILENAME
+        expected = (
+            f"expected {path} written by `rusttraj bench` (e.g. `rusttraj bench quick --out {d}`)"
+        )
+        try:
+            meta = dict(con.execute("SELECT key, value FROM meta").fetchall())
+            if meta.get("format") == FORMAT:
+                problems = [r[0] for r in con.execute("PRAGMA quick_check")]
+        except sqlite3.DatabaseError as exc:
+            con.close()
+            raise StoreError(
+                f"{path}: not a rusttraj benchmark store ({exc}); {expected}"
+            ) from None
         if meta.get("format") != FORMAT:
+            con.close()
             raise StoreError(f"{path}: not a rusttraj benchmark store; {expected}")
+        if problems != ["ok"]:
+            con.close()
+            raise StoreError(
+                f"{path}: the store is damaged (SQLite integrity check: {problems[0]}); "
+                "restore a copy, or re-run the study into a new directory"
+            )
         if meta.get("schema_version") != SCHEMA_VERSION:
+            con.close()
             raise StoreError(
                 f"{path}: store schema version {meta.get('schema_version')}, this rusttraj "
                 f"reads version {SCHEMA_VERSION}; re-run the study into a new directory"
@@ -143,7 +241,7 @@ class Store:
 
     def add_experiments(self, experiments: Iterable[Any]) -> None:
         """Records the experiments (name, kind, title, settings) of a spec."""
-        with self.con:
+        with _write(self.con):
             start = self.con.execute("SELECT COUNT(*) FROM experiments").fetchone()[0]
             for i, e in enumerate(experiments):
                 self.con.execute(
@@ -158,8 +256,31 @@ class Store:
         return [dict(r) | {"spec": json.loads(r["spec"])} for r in rows]
 
     def keys(self) -> set[str]:
-        """Keys of the stored runs."""
-        return {r[0] for r in self.con.execute("SELECT key FROM runs")}
+        """Keys of the stored runs that are final: all but those a worker failed to
+        finish (status "worker_error"), which a resume runs again."""
+        sql = "SELECT key FROM runs WHERE status != ?"
+        return {r[0] for r in self.con.execute(sql, (RETRY_STATUS,))}
+
+    def claim(self, key: str) -> str:
+        """Claims run `key` for this process: "claimed" (solve it), "done" (stored by now)
+        or "busy" (claimed by another process that is still running)."""
+        with _write(self.con):
+            r = self.con.execute("SELECT status FROM runs WHERE key = ?", (key,)).fetchone()
+            if r is not None and r[0] != RETRY_STATUS:
+                return "done"
+            c = self.con.execute("SELECT owner, pid FROM claims WHERE key = ?", (key,)).fetchone()
+            if c is not None and c["owner"] != self.owner and _claim_alive(c["owner"], c["pid"]):
+                return "busy"
+            self.con.execute(
+                "INSERT OR REPLACE INTO claims VALUES (?, ?, ?, ?)",
+                (key, self.owner, os.getpid(), datetime.now(UTC).isoformat()),
+            )
+        return "claimed"
+
+    def release(self) -> None:
+        """Drops this process's claims on runs it did not finish."""
+        with _write(self.con):
+            self.con.execute("DELETE FROM claims WHERE owner = ?", (self.owner,))
 
     def count(self) -> int:
         """Number of stored runs."""
@@ -178,8 +299,9 @@ class Store:
                 v = int(v)
             values.append(v)
         marks = ", ".join("?" * len(NAMES))
-        with self.con:
+        with _write(self.con):
             self.con.execute(f"INSERT OR REPLACE INTO runs VALUES ({marks})", values)
+            self.con.execute("DELETE FROM claims WHERE key = ?", (row["key"],))
 
     def runs(self, experiment: str | None = None) -> list[dict[str, Any]]:
         """Stored runs (without solutions), JSON columns decoded, oldest first; of one

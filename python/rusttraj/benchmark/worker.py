@@ -5,6 +5,7 @@ recorded in the row's `status`."""
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import signal
 import statistics
@@ -60,9 +61,38 @@ def _deadline(seconds: float | None) -> Iterator[_Alarm]:
         signal.signal(signal.SIGALRM, previous)
 
 
-def init_worker(log_path: str | None) -> None:
-    """Process-pool initializer: ignore Ctrl-C (the coordinator handles it, so no run is
-    recorded as interrupted) and send the solvers' own stderr output to `log_path`."""
+# prctl(2) option: the signal this process gets when its parent dies (Linux).
+_PR_SET_PDEATHSIG = 1
+
+
+def _exit_with_parent(parent: int) -> None:
+    """Ends this process when `parent` dies: at once by the kernel on Linux (a SIGKILL on
+    the parent's death, which also stops a solve in Rust or C), otherwise by a thread that
+    checks every second whether the process was handed to another parent."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        armed = libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        armed = False
+    if os.getppid() != parent:  # it died before the signal was armed
+        os._exit(1)
+    if armed:
+        return
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def init_worker(log_path: str | None, parent: int | None = None) -> None:
+    """Process-pool initializer: exit when the coordinator (process id `parent`) dies;
+    ignore Ctrl-C (the coordinator handles it, so no run is recorded as interrupted); and
+    send the solvers' own stderr output to `log_path`."""
+    if parent is not None:
+        _exit_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if log_path is not None:
         fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
