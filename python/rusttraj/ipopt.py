@@ -107,11 +107,17 @@ class _Callbacks:
 @contextlib.contextmanager
 def _captured_stdout() -> Iterator[Callable[[], str]]:
     """Redirects file descriptor 1 into a temporary file and yields `read()`, which returns
-    what was written since the previous call. IPOPT explains a rejected option only there."""
-    sys.stdout.flush()
+    what was written since the previous call. IPOPT explains a rejected option only there.
+    Without a file descriptor 1 there is nothing to capture, and `read()` returns ""."""
+    if sys.stdout is not None:
+        sys.stdout.flush()
     libc = ctypes.CDLL(None)
     with tempfile.TemporaryFile() as tmp:
-        saved = os.dup(1)
+        try:
+            saved = os.dup(1)
+        except OSError:
+            yield lambda: ""
+            return
         os.dup2(tmp.fileno(), 1)
         pos = 0
 
