@@ -23,6 +23,8 @@ def _one_error_line(capsys, *words):
         (["ballbot/goto", "--nodes", "1"], ["nodes", ">= 2"]),
         (["ballbot/goto", "--nodes", "-5"], ["nodes"]),
         (["ballbot/goto", "--nodes", "abc"], ["--nodes", "abc"]),
+        (["ballbot/goto", "--nodes", "1000000000000"], ["nodes", "memory"]),
+        (["ballbot/goto", "--nodes", str(2**62)], ["nodes"]),
         (["ballbot/goto", "--tol", "nan"], ["tol"]),
         (["ballbot/goto", "--tol", "-1"], ["tol"]),
         (["ballbot/goto", "--tol", "abc"], ["--tol"]),
@@ -71,3 +73,12 @@ def test_solve_verbose_prints_the_iterations(solver, capfd):
     assert cli.main(argv) == 0
     captured = capfd.readouterr()
     assert "inf_pr" not in captured.out + captured.err
+
+
+def test_ctrl_c_outside_a_solve_is_one_line(monkeypatch, capsys):
+    def interrupted(*_args, **_kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("rusttraj.tasks.by_name", interrupted)
+    assert cli.main(["solve", "ballbot/goto"]) == 130
+    assert capsys.readouterr().err.strip() == "rusttraj: interrupted"

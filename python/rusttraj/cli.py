@@ -360,6 +360,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, TypeError, OSError, MemoryError) as exc:
         # Bad input met past the parser (task names, sizes, options, files): one line.
         return _fail(_message(exc))
+    except KeyboardInterrupt:  # outside a solve (which returns status "interrupted")
+        print("rusttraj: interrupted", file=sys.stderr)
+        return 130
 
 
 def _message(exc: BaseException) -> str:
