@@ -56,7 +56,8 @@ def _one_error_line(capsys, *words):
     return err[0]
 
 
-def test_damaged_store_is_refused_with_one_line(tmp_path, capsys):
+@pytest.mark.parametrize("pages", [(2, 3), (10, 12), (40, 41)])
+def test_damaged_store_is_refused_with_one_line(tmp_path, capsys, pages):
     store = Store.create(tmp_path)
     for i in range(300):
         store.insert(_row(f"k{i:04d}", solution="x" * 2000))
@@ -65,8 +66,9 @@ def test_damaged_store_is_refused_with_one_line(tmp_path, capsys):
     data = bytearray(path.read_bytes())
     page = 4096
     assert len(data) > 20 * page
-    # Overwrite pages in the middle of the runs table; the schema pages stay intact.
-    data[10 * page : 12 * page] = b"\xa5" * (2 * page)
+    # Overwrite b-tree pages of the tables; the header and the schema page stay intact.
+    first, last = pages
+    data[first * page : last * page] = b"\xa5" * ((last - first) * page)
     path.write_bytes(bytes(data))
     with pytest.raises(StoreError, match="damaged"):
         Store.open(tmp_path)

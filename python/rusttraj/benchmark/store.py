@@ -211,20 +211,23 @@ class Store:
         )
         try:
             meta = dict(con.execute("SELECT key, value FROM meta").fetchall())
-            if meta.get("format") == FORMAT:
-                problems = [r[0] for r in con.execute("PRAGMA quick_check")]
         except sqlite3.DatabaseError as exc:
             con.close()
             raise StoreError(
-                f"{path}: not a rusttraj benchmark store ({exc}); {expected}"
+                f"{path}: not a rusttraj benchmark store, or a damaged one ({exc}); {expected}"
             ) from None
         if meta.get("format") != FORMAT:
             con.close()
             raise StoreError(f"{path}: not a rusttraj benchmark store; {expected}")
+        try:
+            problems = [r[0] for r in con.execute("PRAGMA quick_check")]
+        except sqlite3.DatabaseError as exc:
+            problems = [str(exc)]
         if problems != ["ok"]:
             con.close()
+            detail = " ".join(problems[0].split())  # SQLite's report spans lines
             raise StoreError(
-                f"{path}: the store is damaged (SQLite integrity check: {problems[0]}); "
+                f"{path}: the store is damaged (SQLite integrity check: {detail}); "
                 "restore a copy, or re-run the study into a new directory"
             )
         if meta.get("schema_version") != SCHEMA_VERSION:
