@@ -16,6 +16,7 @@ import pytest
 
 from rusttraj import cli
 from rusttraj.benchmark import SpecError, Store, StoreError, load_spec, run_study
+from rusttraj.benchmark.spec import parse_spec
 from rusttraj.benchmark.store import FILENAME
 
 SPEC = """\
@@ -319,3 +320,9 @@ def test_unreachable_scheduler_is_one_error_line(tmp_path, capsys):
     argv = ["bench", "run", str(spec), "--out", str(tmp_path / "o"), "--scheduler", "nonsense"]
     assert cli.main(argv) == 2
     _one_error_line(capsys, "--scheduler nonsense", "cannot connect")
+
+
+@pytest.mark.parametrize("entry", [1, None, "x", [1], True])
+def test_an_experiment_that_is_not_a_table_is_a_spec_error(entry):
+    with pytest.raises(SpecError, match=r"experiment\[0\]"):
+        parse_spec({"experiment": [entry]})

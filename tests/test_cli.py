@@ -46,6 +46,14 @@ def test_bad_solve_input_is_one_error_line(args, words, capsys):
     _one_error_line(capsys, *words)
 
 
+@pytest.mark.parametrize("command", ["solvers", "sqp", "peers"])
+def test_bench_repeats_must_be_positive(command, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["bench", command, "--repeats", "0"])
+    assert exc.value.code == 2
+    _one_error_line(capsys, "--repeats", "integer >= 1")
+
+
 def test_unwritable_plot_directory_is_one_error_line(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("")

@@ -62,6 +62,13 @@ def test_tol_and_max_iter_only_as_arguments(solver, key, value):
     assert f"options['{key}']" in str(info.value) and f"{key}=" in str(info.value)
 
 
+@pytest.mark.parametrize("solver", ["ipopt", "sqp"])
+@pytest.mark.parametrize("max_iter", [0, 2**31, 10**20, 2.0, True])
+def test_max_iter_out_of_range_is_a_value_error(solver, max_iter):
+    with pytest.raises(ValueError, match="max_iter"):
+        rt.solve(rt.tasks.ballbot("goto"), nodes=10, solver=solver, max_iter=max_iter)
+
+
 def test_ipopt_ctrl_c_returns_an_interrupted_solution(monkeypatch):
     # SIGINT arrives during the third iteration, as a Ctrl-C would.
     original = ipopt._Callbacks.intermediate

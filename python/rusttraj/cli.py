@@ -317,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     solvers.add_argument("--solvers", nargs="+", default=["ipopt"], choices=["ipopt", "sqp"])
     solvers.add_argument("--nodes", type=int, default=100)
-    solvers.add_argument("--repeats", type=int, default=3)
+    solvers.add_argument("--repeats", type=_positive, default=3)
     solvers.set_defaults(func=_bench_solvers)
     sqp = bench_sub.add_parser(
         "sqp",
@@ -331,7 +331,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=["hermite_simpson", "trapezoidal"],
         choices=["euler", "trapezoidal", "hermite_simpson"],
     )
-    sqp.add_argument("--repeats", type=int, default=3)
+    sqp.add_argument("--repeats", type=_positive, default=3)
     sqp.add_argument("--time-limit", type=float, default=120.0, help="per SQP solve [s]")
     sqp.set_defaults(func=_bench_sqp)
     peers = bench_sub.add_parser(
@@ -344,7 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--scheme", default="hermite_simpson", choices=["euler", "trapezoidal", "hermite_simpson"]
     )
     peers.add_argument("--nodes", type=int, default=100)
-    peers.add_argument("--repeats", type=int, default=3)
+    peers.add_argument("--repeats", type=_positive, default=3)
     peers.set_defaults(func=_bench_peers)
     report = sub.add_parser("report", help="rebuild figures and report of a study directory")
     report.add_argument("dir", metavar="DIR")

@@ -13,6 +13,8 @@ from .solution import Solution
 
 SOLVERS = ("ipopt", "sqp")
 INITS = ("zero", "linear")
+# The largest iteration limit (IPOPT counts iterations in a 32-bit int).
+MAX_ITER_LIMIT = 2**31 - 1
 
 
 def solve(
@@ -42,8 +44,14 @@ def solve(
         raise ValueError(f"tol: expected a finite positive number, got {tol!r}")
     if max_iter is None:
         max_iter = 3000 if solver == "ipopt" else 1000
-    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
-        raise ValueError(f"max_iter: expected a positive integer, got {max_iter!r}")
+    if (
+        isinstance(max_iter, bool)
+        or not isinstance(max_iter, (int, np.integer))
+        or not 1 <= max_iter <= MAX_ITER_LIMIT
+    ):
+        raise ValueError(
+            f"max_iter: expected an integer from 1 to {MAX_ITER_LIMIT}, got {max_iter!r}"
+        )
     options = dict(options or {})
     for key in ("tol", "max_iter"):
         if key in options:

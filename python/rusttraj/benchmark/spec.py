@@ -350,6 +350,8 @@ def parse_spec(data: dict[str, Any], name: str = "spec", text: str | None = None
     experiments: list[Experiment] = []
     for i, table in enumerate(tables):
         path: tuple[Any, ...] = ("experiment", i)
+        if not isinstance(table, dict):
+            raise ck.fail(path, "expected a table of settings ([[experiment]])")
         for key in table:
             if key not in EXPERIMENT_KEYS:
                 raise ck.fail(path + (key,), f"unknown key; allowed: {', '.join(EXPERIMENT_KEYS)}")
