@@ -326,3 +326,10 @@ def test_unreachable_scheduler_is_one_error_line(tmp_path, capsys):
 def test_an_experiment_that_is_not_a_table_is_a_spec_error(entry):
     with pytest.raises(SpecError, match=r"experiment\[0\]"):
         parse_spec({"experiment": [entry]})
+
+
+def test_the_spec_format_states_its_limits():
+    from rusttraj.benchmark import spec
+
+    for limit in (spec.MAX_NODE_COUNTS, spec.MAX_NODES, spec.MAX_RUNS):
+        assert str(limit) in spec.__doc__

@@ -19,8 +19,8 @@ measurement settings. TOML form (`rusttraj bench run SPEC.toml`):
     mu_strategy = "adaptive"         # settings above, not options)
 
 A bad spec raises `SpecError` naming the key and its line, when it is loaded: unknown
-keys and values, solver options the solver rejects, limits that are not finite, and
-sweeps larger than MAX_NODE_COUNTS node counts or MAX_RUNS runs.
+keys and values, solver options the solver rejects, limits that are not finite, N above
+100000, and sweeps of more than 1000 node counts per experiment or 20000 runs in all.
 """
 
 from __future__ import annotations
