@@ -5,11 +5,34 @@ import numpy.typing as npt
 
 __version__: str
 MODEL_NAMES: list[str]
+TAPE_OPS: list[str]
 
 F64 = npt.NDArray[np.float64]
 
+class Tape:
+    def __init__(
+        self,
+        code: npt.NDArray[np.int64],
+        constants: F64,
+        registers: int,
+        inputs: list[int],
+        outputs: list[int],
+    ) -> None: ...
+    def __len__(self) -> int: ...
+
 class Model:
     def __init__(self, name: str, params: dict[str, float] | None = None) -> None: ...
+    @staticmethod
+    def from_tapes(
+        name: str,
+        state_names: list[str],
+        input_names: list[str],
+        parameters: list[tuple[str, float]],
+        planar_position: list[tuple[int, float]] | None,
+        f: Tape,
+        jacobian: Tape,
+        hessian: Tape,
+    ) -> Model: ...
     @property
     def name(self) -> str: ...
     @property
@@ -22,7 +45,7 @@ class Model:
     def input_names(self) -> list[str]: ...
     def parameters(self) -> list[tuple[str, float]]: ...
     def __getnewargs__(self) -> tuple[str, dict[str, float]]: ...
-    def planar_position(self) -> list[tuple[int, float]]: ...
+    def planar_position(self) -> list[tuple[int, float]] | None: ...
     def f(self, x: F64, u: F64) -> F64: ...
     def jacobians(self, x: F64, u: F64) -> tuple[F64, F64]: ...
     def hessian(self, x: F64, u: F64, lam: F64) -> F64: ...

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -64,7 +65,10 @@ class Model:
     def position(self, x: Any) -> np.ndarray:
         """Planar position `(K, 2)` (or `(2,)`) of states `x`; obstacles act on it."""
         xs, single = batch(x, "x", self.nx)
-        (ix, sx), (iy, sy) = self._core.planar_position()
+        position = self._core.planar_position()
+        if position is None:
+            raise ValueError(f"model: {self.name!r} has no planar position")
+        (ix, sx), (iy, sy) = position
         pos = np.stack([sx * xs[:, ix], sy * xs[:, iy]], axis=1)
         return pos[0] if single else pos
 
@@ -89,6 +93,35 @@ class Model:
         ls, _ = batch(lam, "lam", self.nx)
         out = self._core.hessian(xs, us, ls)
         return out[0] if single else out
+
+    @staticmethod
+    def from_casadi(
+        f: Callable[..., Any],
+        nx: int,
+        nu: int,
+        name: str = "user",
+        state_names: Sequence[str] | None = None,
+        input_names: Sequence[str] | None = None,
+        params: dict[str, float] | None = None,
+        planar_position: Any = None,
+    ) -> Model:
+        """A user model `xdot = f(x, u)` written with CasADi expressions and evaluated in
+        Rust (needs `rusttraj[casadi]`). `f` is called once on SX symbols `x (nx)`, `u (nu)`
+        (and `p`, a dict of SX symbols, when `params` is given); the exact sparse Jacobian
+        and Hessian come from CasADi. `planar_position=((ix, sx), (iy, sy))` gives the
+        position obstacles act on. See `docs/user-models.md`."""
+        from .casadi_model import from_casadi
+
+        return from_casadi(
+            f,
+            nx,
+            nu,
+            name=name,
+            state_names=state_names,
+            input_names=input_names,
+            params=params,
+            planar_position=planar_position,
+        )
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(nx={self.nx}, nu={self.nu})"

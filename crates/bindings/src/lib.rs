@@ -7,12 +7,14 @@ use pyo3::prelude::*;
 mod model;
 mod nlp;
 mod sqp;
+mod tape;
 
 /// The compiled core of rusttraj.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<model::Model>()?;
     m.add_class::<nlp::PyTranscription>()?;
+    m.add_class::<tape::PyTape>()?;
     m.add_function(wrap_pyfunction!(nlp::task_fields, m)?)?;
     m.add_function(wrap_pyfunction!(sqp::solve_sqp, m)?)?;
     m.add_function(wrap_pyfunction!(sqp::check_sqp_options, m)?)?;
@@ -29,6 +31,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         rusttraj_transcription::tasks::QUADROTOR_TASKS.to_vec(),
     )?;
     m.add("MODEL_NAMES", model::MODEL_NAMES.to_vec())?;
+    m.add("TAPE_OPS", rusttraj_dynamics::tape::OP_NAMES.to_vec())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -1,10 +1,11 @@
 //! `_core.Model`: a robot model by name, with batched `f`, Jacobians and Hessians.
 
+use crate::tape::PyTape;
 use numpy::ndarray::{Array, Dimension, ShapeBuilder};
 use numpy::{IntoPyArray, PyArray2, PyArray3, PyReadonlyArray2, PyUntypedArrayMethods};
-use pyo3::exceptions::{PyMemoryError, PyValueError};
+use pyo3::exceptions::{PyMemoryError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use rusttraj_dynamics::{Ballbot, Dynamics, Quadrotor};
+use rusttraj_dynamics::{Ballbot, Dynamics, ModelInfo, Quadrotor, TapeModel};
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -21,11 +22,13 @@ fn build_model(name: &str, params: &HashMap<String, f64>) -> PyResult<Model> {
             Ok(Model {
                 inner: Arc::new(b.clone()),
                 ballbot: Some(b),
+                user: false,
             })
         }
         "quadrotor" => Ok(Model {
             inner: Arc::new(Quadrotor::with_overrides(&overrides).map_err(err)?),
             ballbot: None,
+            user: false,
         }),
         other => Err(PyValueError::new_err(format!(
             "model: unknown model '{other}'; allowed: {}",
@@ -40,6 +43,8 @@ pub struct Model {
     pub(crate) inner: Arc<dyn Dynamics>,
     /// The concrete ballbot, for its mechanics helpers (mass matrix, energy, ...).
     ballbot: Option<Ballbot>,
+    /// Whether this is a user model (tapes) rather than a built-in one.
+    user: bool,
 }
 
 /// Checks a `(K, n)` batch and returns `K`.
@@ -115,18 +120,64 @@ impl Model {
         build_model(name, &params.unwrap_or_default())
     }
 
-    /// Pickle and copy support: the model is rebuilt from its name and all its parameters.
-    fn __getnewargs__(&self) -> (&'static str, HashMap<&'static str, f64>) {
-        (
-            self.inner.name(),
-            self.inner.parameters().into_iter().collect(),
+    /// Pickle and copy support: a built-in model is rebuilt from its name and all its
+    /// parameters (a user model pickles through its Python wrapper, which keeps the tapes).
+    fn __getnewargs__(&self) -> PyResult<(String, HashMap<String, f64>)> {
+        if self.user {
+            return Err(PyTypeError::new_err(
+                "pickle: a user model's core pickles through rusttraj's UserModel, not alone",
+            ));
+        }
+        Ok((
+            self.inner.name().to_string(),
+            self.inner
+                .parameters()
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v))
+                .collect(),
+        ))
+    }
+
+    /// A user model from its tapes: `f (x, u, p) -> f`, `jacobian (x, u, p) -> (f, df/dz)`
+    /// and `hessian (x, u, lam, p) -> d2(lam . f)/dz2` (see `rusttraj_dynamics::TapeModel`).
+    #[staticmethod]
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (name, state_names, input_names, parameters, planar_position, f, jacobian, hessian))]
+    fn from_tapes(
+        name: String,
+        state_names: Vec<String>,
+        input_names: Vec<String>,
+        parameters: Vec<(String, f64)>,
+        planar_position: Option<[(usize, f64); 2]>,
+        f: &PyTape,
+        jacobian: &PyTape,
+        hessian: &PyTape,
+    ) -> PyResult<Self> {
+        let info = ModelInfo {
+            name,
+            state_names,
+            input_names,
+            parameters,
+            planar_position,
+        };
+        let model = TapeModel::new(
+            info,
+            f.inner.clone(),
+            jacobian.inner.clone(),
+            hessian.inner.clone(),
         )
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok(Model {
+            inner: Arc::new(model),
+            ballbot: None,
+            user: true,
+        })
     }
 
     /// The model's name.
     #[getter]
-    fn name(&self) -> &'static str {
-        self.inner.name()
+    fn name(&self) -> String {
+        self.inner.name().to_string()
     }
 
     /// Number of states.
@@ -143,24 +194,37 @@ impl Model {
 
     /// State names, in order.
     #[getter]
-    fn state_names(&self) -> Vec<&'static str> {
-        self.inner.state_names().to_vec()
+    fn state_names(&self) -> Vec<String> {
+        self.inner
+            .state_names()
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
     }
 
     /// Input names, in order.
     #[getter]
-    fn input_names(&self) -> Vec<&'static str> {
-        self.inner.input_names().to_vec()
+    fn input_names(&self) -> Vec<String> {
+        self.inner
+            .input_names()
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
     }
 
     /// The physical parameters as `{name: value}`.
-    fn parameters(&self) -> Vec<(&'static str, f64)> {
-        self.inner.parameters()
+    fn parameters(&self) -> Vec<(String, f64)> {
+        self.inner
+            .parameters()
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v))
+            .collect()
     }
 
-    /// Linear map from the state to the planar position: `[(index, scale), (index, scale)]`.
-    fn planar_position(&self) -> Vec<(usize, f64)> {
-        self.inner.planar_position().to_vec()
+    /// Linear map from the state to the planar position, `[(index, scale), (index, scale)]`,
+    /// or `None` for a model without one.
+    fn planar_position(&self) -> Option<Vec<(usize, f64)>> {
+        self.inner.planar_position().map(|p| p.to_vec())
     }
 
     /// Ballbot only: the 5x5 mass matrix `M(q)`, `q = (phi_r, phi_p, phi_y, th_x, th_y)`.

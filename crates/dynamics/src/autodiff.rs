@@ -118,7 +118,7 @@ macro_rules! impl_dynamics_by_autodiff {
         }
 
         impl $crate::Dynamics for $ty {
-            fn name(&self) -> &'static str {
+            fn name(&self) -> &str {
                 $name
             }
             fn nx(&self) -> usize {
@@ -127,11 +127,11 @@ macro_rules! impl_dynamics_by_autodiff {
             fn nu(&self) -> usize {
                 $nu
             }
-            fn state_names(&self) -> &'static [&'static str] {
-                $states
+            fn state_names(&self) -> Vec<&str> {
+                $states.to_vec()
             }
-            fn input_names(&self) -> &'static [&'static str] {
-                $inputs
+            fn input_names(&self) -> Vec<&str> {
+                $inputs.to_vec()
             }
             fn f(&self, x: &[f64], u: &[f64], out: &mut [f64]) {
                 self.eval(&x[..$nx], &u[..$nu], &mut out[..$nx]);
@@ -189,10 +189,10 @@ macro_rules! impl_dynamics_by_autodiff {
             fn hessian_pattern(&self) -> Vec<bool> {
                 $crate::autodiff::probe_hessian_pattern(self)
             }
-            fn planar_position(&self) -> [(usize, f64); 2] {
-                self.position_map()
+            fn planar_position(&self) -> Option<[(usize, f64); 2]> {
+                Some(self.position_map())
             }
-            fn parameters(&self) -> Vec<(&'static str, f64)> {
+            fn parameters(&self) -> Vec<(&str, f64)> {
                 use $crate::Parameters;
                 self.params.to_list()
             }

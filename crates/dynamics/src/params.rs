@@ -2,7 +2,8 @@
 
 use std::fmt;
 
-/// A bad parameter override: unknown name, or a value that is not finite and positive.
+/// A bad parameter override: unknown name, or a value out of range (built-in models take
+/// finite positive values, tape models any finite value).
 #[derive(Debug, Clone, PartialEq)]
 pub enum ParamError {
     /// The name is not a parameter of the model.
@@ -10,14 +11,16 @@ pub enum ParamError {
         /// The name given.
         name: String,
         /// The names the model accepts.
-        allowed: &'static [&'static str],
+        allowed: Vec<String>,
     },
-    /// The value is not a finite positive number.
+    /// The value is out of range for the parameter.
     Invalid {
         /// The parameter.
-        name: &'static str,
+        name: String,
         /// The value given.
         value: f64,
+        /// What the parameter accepts, e.g. "a finite positive number".
+        expected: &'static str,
     },
 }
 
@@ -29,10 +32,11 @@ impl fmt::Display for ParamError {
                 "params: unknown parameter '{name}'; allowed: {}",
                 allowed.join(", ")
             ),
-            ParamError::Invalid { name, value } => write!(
-                f,
-                "params: '{name}' must be a finite positive number, got {value}"
-            ),
+            ParamError::Invalid {
+                name,
+                value,
+                expected,
+            } => write!(f, "params: '{name}' must be {expected}, got {value}"),
         }
     }
 }
@@ -59,14 +63,15 @@ pub trait Parameters: Default + Clone {
                     Ok(())
                 } else {
                     Err(ParamError::Invalid {
-                        name: canonical,
+                        name: canonical.to_string(),
                         value,
+                        expected: "a finite positive number",
                     })
                 }
             }
             _ => Err(ParamError::Unknown {
                 name: name.to_string(),
-                allowed,
+                allowed: allowed.iter().map(|n| n.to_string()).collect(),
             }),
         }
     }

@@ -140,6 +140,12 @@ impl Problem {
                 )));
             }
         }
+        if !self.obstacles.is_empty() && self.model.planar_position().is_none() {
+            return Err(ProblemError(format!(
+                "obstacles: the model '{}' has no planar position for obstacles to act on",
+                self.model.name()
+            )));
+        }
         if !(self.clearance.is_finite() && self.clearance >= 0.0) {
             return Err(ProblemError(format!(
                 "clearance: expected a finite value >= 0, got {}",

@@ -82,11 +82,17 @@ impl Sizes {
         let hess_max = nodes
             .checked_mul(s.node_hess_entries)?
             .checked_add(intervals.checked_mul(s.interval_hess_entries)?)?;
-        // f, jac, mu at the nodes; z, f, jac at the midpoints; two cached points of n.
-        let per_node = s.nx.checked_mul(s.nz)?.checked_add(s.nx.checked_mul(2)?)?;
+        // f, jac, mu, model Hessian at the nodes; z, f, jac, multipliers, model Hessian at
+        // the midpoints; two cached points of n.
+        let hess_block = s.nz.checked_mul(s.nz)?;
+        let per_node =
+            s.nx.checked_mul(s.nz)?
+                .checked_add(s.nx.checked_mul(2)?)?
+                .checked_add(hess_block)?;
         let per_interval =
             s.nx.checked_mul(s.nz)?
-                .checked_add(s.nx.checked_add(s.nz)?)?;
+                .checked_add(s.nx.checked_mul(2)?.checked_add(s.nz)?)?
+                .checked_add(hess_block)?;
         let scratch = nodes
             .checked_mul(per_node)?
             .checked_add(intervals.checked_mul(per_interval)?)?

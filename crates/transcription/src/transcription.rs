@@ -43,12 +43,17 @@ struct Scratch {
     hc_c: Vec<f64>,
     /// Model Hessian buffer, `nz x nz`.
     hz: Vec<f64>,
+    /// Hermite-Simpson midpoint multipliers `-sigma_k`, `(N-1) x nx`.
+    mid_lam: Vec<f64>,
+    /// Model Hessians at the midpoints, `(N-1) x nz x nz`.
+    mid_hess: Vec<f64>,
+    /// Model Hessians at the nodes, `N x nz x nz`.
+    node_hess: Vec<f64>,
     /// Accumulated model-Hessian multipliers per node, `N x nx`.
     mu: Vec<f64>,
     /// Small vectors of length `nz` / `W`.
     vz: Vec<f64>,
     vw: Vec<f64>,
-    lam_neg: Vec<f64>,
     /// Which point the node values `f`/`jac` hold: solvers evaluate the objective, the
     /// constraints and both derivatives at the same point, so they are reused until `y`
     /// changes.
@@ -226,10 +231,12 @@ impl Transcription {
             c: vec![0.0; nz * w],
             hc_c: vec![0.0; nz * w],
             hz: vec![0.0; nz * nz],
+            mid_lam: sizes.filled(intervals * nx, 0.0)?,
+            mid_hess: sizes.filled(intervals * nz * nz, 0.0)?,
+            node_hess: sizes.filled(nodes * nz * nz, 0.0)?,
             mu: sizes.filled(nodes * nx, 0.0)?,
             vz: vec![0.0; nz],
             vw: vec![0.0; w],
-            lam_neg: vec![0.0; nx],
             nodes_at: PointCache::with_capacity(sizes)?,
             mid_at: PointCache::with_capacity(sizes)?,
         };
@@ -338,7 +345,9 @@ impl Transcription {
                 self.jac_cols.push(base + i);
             }
         }
-        let [(ix, _), (iy, _)] = self.problem.model.planar_position();
+        let Some([(ix, _), (iy, _)]) = self.problem.model.planar_position() else {
+            return; // no obstacles (validated)
+        };
         let no = self.problem.obstacles.len();
         for k in 0..self.nodes {
             for o in 0..no {
@@ -560,17 +569,12 @@ impl Transcription {
         if self.scratch.nodes_at.holds(y, need) {
             return;
         }
-        let (nx, nz) = (self.nx, self.nz);
         let model = self.problem.model.as_ref();
-        for k in 0..self.nodes {
-            let z = &y[k * nz..(k + 1) * nz];
-            let f = &mut self.scratch.f[k * nx..(k + 1) * nx];
-            if with_jac {
-                let jac = &mut self.scratch.jac[k * nx * nz..(k + 1) * nx * nz];
-                model.jacobian(&z[..nx], &z[nx..], f, jac);
-            } else {
-                model.f(&z[..nx], &z[nx..], f);
-            }
+        let zs = &y[..self.nodes * self.nz];
+        if with_jac {
+            model.jacobian_many(zs, &mut self.scratch.f, &mut self.scratch.jac);
+        } else {
+            model.f_many(zs, &mut self.scratch.f);
         }
         self.scratch.nodes_at.record(y, need);
     }
@@ -596,13 +600,11 @@ impl Transcription {
             for i in nx..nz {
                 zc[i] = 0.5 * (za[i] + zb[i]);
             }
-            let fc = &mut s.mid_f[k * nx..(k + 1) * nx];
-            if with_jac {
-                let jc = &mut s.mid_jac[k * nx * nz..(k + 1) * nx * nz];
-                model.jacobian(&zc[..nx], &zc[nx..], fc, jc);
-            } else {
-                model.f(&zc[..nx], &zc[nx..], fc);
-            }
+        }
+        if with_jac {
+            model.jacobian_many(&s.mid_z, &mut s.mid_f, &mut s.mid_jac);
+        } else {
+            model.f_many(&s.mid_z, &mut s.mid_f);
         }
         s.mid_at.record(y, need);
     }
@@ -825,7 +827,9 @@ impl Nlp for Transcription {
                 g[r0 + i] = y[base + i] - self.problem.x_goal[i];
             }
         }
-        let [(ix, sx), (iy, sy)] = self.problem.model.planar_position();
+        let Some([(ix, sx), (iy, sy)]) = self.problem.model.planar_position() else {
+            return; // no obstacles (validated)
+        };
         let no = self.problem.obstacles.len();
         let r0 = self.obstacle_row0();
         for k in 0..self.nodes {
@@ -916,7 +920,9 @@ impl Nlp for Transcription {
             values[idx..idx + nx].iter_mut().for_each(|v| *v = 1.0);
             idx += nx;
         }
-        let [(ix, sx), (iy, sy)] = self.problem.model.planar_position();
+        let Some([(ix, sx), (iy, sy)]) = self.problem.model.planar_position() else {
+            return; // no obstacles (validated)
+        };
         for k in 0..self.nodes {
             let (px, py) = (sx * y[k * nz + ix], sy * y[k * nz + iy]);
             for obs in &self.problem.obstacles {
@@ -944,6 +950,13 @@ impl Nlp for Transcription {
         let mut s = std::mem::take(&mut self.scratch);
         s.mu.iter_mut().for_each(|v| *v = 0.0);
         let model = self.problem.model.clone();
+        if hs {
+            // Midpoint model Hessians of -sigma_k . f, all intervals at once.
+            for (m, l) in s.mid_lam.iter_mut().zip(&lambda[..(nodes - 1) * nx]) {
+                *m = -l;
+            }
+            model.hessian_many(&s.mid_z, &s.mid_lam, &mut s.mid_hess);
+        }
         let per = self.interval_hess_entries.len();
         for k in 0..nodes - 1 {
             let sigma = &lambda[k * nx..(k + 1) * nx];
@@ -995,10 +1008,7 @@ impl Nlp for Transcription {
                 }
                 s.local_hess[(w - 1) * w + w - 1] += 2.0 * 4.0 / 6.0 * s.vw[w - 1];
                 // (4 dT/6) C' H_g(c) C, H_g(c) = H(-sigma'f)(c) + w 2 diag(Q, R).
-                for i in 0..nx {
-                    s.lam_neg[i] = -sigma[i];
-                }
-                model.hessian(&zc[..nx], &zc[nx..], &s.lam_neg, &mut s.hz);
+                s.hz.copy_from_slice(&s.mid_hess[k * nz * nz..(k + 1) * nz * nz]);
                 for i in 0..nz {
                     s.hz[i * nz + i] += obj_factor * 2.0 * self.cost_weight(i);
                 }
@@ -1028,17 +1038,13 @@ impl Nlp for Transcription {
         }
         // Node blocks: model Hessians with the accumulated multipliers, the cost, obstacles.
         let per_node = self.node_hess_entries.len();
-        let [(ix, sx), (iy, sy)] = model.planar_position();
+        // Without a planar position there are no obstacles (validated).
+        let [(ix, sx), (iy, sy)] = model.planar_position().unwrap_or([(0, 0.0); 2]);
         let no = self.problem.obstacles.len();
         let r0 = self.obstacle_row0();
+        model.hessian_many(&y[..nodes * nz], &s.mu, &mut s.node_hess);
         for k in 0..nodes {
-            let z = &y[k * nz..(k + 1) * nz];
-            let mu = &s.mu[k * nx..(k + 1) * nx];
-            if mu.iter().any(|v| *v != 0.0) {
-                model.hessian(&z[..nx], &z[nx..], mu, &mut s.hz);
-            } else {
-                s.hz.iter_mut().for_each(|v| *v = 0.0);
-            }
+            s.hz.copy_from_slice(&s.node_hess[k * nz * nz..(k + 1) * nz * nz]);
             let wk = obj_factor * dt * self.node_weight(k) * 2.0;
             for i in 0..nz {
                 s.hz[i * nz + i] += wk * self.cost_weight(i);

@@ -188,7 +188,7 @@ fn bad_input_is_rejected_with_the_field_named() {
 struct DoubleIntegrator;
 
 impl Dynamics for DoubleIntegrator {
-    fn name(&self) -> &'static str {
+    fn name(&self) -> &str {
         "double_integrator"
     }
     fn nx(&self) -> usize {
@@ -197,11 +197,11 @@ impl Dynamics for DoubleIntegrator {
     fn nu(&self) -> usize {
         1
     }
-    fn state_names(&self) -> &'static [&'static str] {
-        &["p", "v"]
+    fn state_names(&self) -> Vec<&str> {
+        vec!["p", "v"]
     }
-    fn input_names(&self) -> &'static [&'static str] {
-        &["a"]
+    fn input_names(&self) -> Vec<&str> {
+        vec!["a"]
     }
     fn f(&self, x: &[f64], u: &[f64], out: &mut [f64]) {
         out[0] = x[1];
@@ -220,10 +220,10 @@ impl Dynamics for DoubleIntegrator {
     fn hessian_pattern(&self) -> Vec<bool> {
         vec![false; 9]
     }
-    fn planar_position(&self) -> [(usize, f64); 2] {
-        [(0, 1.0), (1, 1.0)]
+    fn planar_position(&self) -> Option<[(usize, f64); 2]> {
+        Some([(0, 1.0), (1, 1.0)])
     }
-    fn parameters(&self) -> Vec<(&'static str, f64)> {
+    fn parameters(&self) -> Vec<(&str, f64)> {
         vec![]
     }
 }

@@ -1,0 +1,492 @@
+//! Expression tapes: straight-line programs over a register file, run by a small
+//! interpreter.
+//!
+//! A tape is the instruction list of a symbolic expression graph (for user models, a CasADi
+//! SX function and its derivative functions): each instruction reads one or two registers
+//! and writes one, registers are reused once their value is dead. A tape has numbered
+//! arguments (input vectors) and outputs (dense vectors); `input` copies an argument entry
+//! into a register, `output` copies a register into an output entry.
+//!
+//! Raw instructions are `[op, r, a, b]` (an index into [`OP_NAMES`], then the operands)
+//! plus one constant each:
+//!
+//! | op | meaning |
+//! |---|---|
+//! | `input` | `w[r] = args[a][b]` |
+//! | `output` | `outs[a][b] = w[r]` |
+//! | `const` | `w[r] = constant` |
+//! | unary (`sin`, `sq`, ...) | `w[r] = op(w[a])` |
+//! | binary (`add`, `pow`, ...) | `w[r] = op(w[a], w[b])` |
+//!
+//! [`Tape::new`] checks every index, so evaluating a tape never reads or writes out of range.
+
+use std::cell::RefCell;
+use std::fmt;
+
+/// Bad tape data: the message names the instruction and what was wrong.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TapeError(pub String);
+
+impl fmt::Display for TapeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for TapeError {}
+
+/// Declares the operations once: the instruction enum, the name list, the decoder and the
+/// interpreter loop.
+macro_rules! operations {
+    (unary: [$($un:ident $uname:literal |$ua:ident| $ue:expr;)*]
+     binary: [$($bn:ident $bname:literal |$ba:ident, $bb:ident| $be:expr;)*]) => {
+        /// One decoded instruction; registers and indices are checked by [`Tape::new`].
+        #[derive(Debug, Clone, Copy, PartialEq)]
+        enum Instr {
+            Input { r: u32, arg: u32, idx: u32 },
+            Output { r: u32, out: u32, idx: u32 },
+            Const { r: u32, value: f64 },
+            $($un { r: u32, a: u32 },)*
+            $($bn { r: u32, a: u32, b: u32 },)*
+        }
+
+        /// The operation names, in the order of their codes in raw instructions.
+        pub const OP_NAMES: &[&str] = &["input", "output", "const", $($uname,)* $($bname,)*];
+
+        /// The operations that read two registers.
+        const BINARY: &[&str] = &[$($bname,)*];
+
+        impl Instr {
+            /// Decodes a raw instruction whose operands are already range-checked as `u32`.
+            fn decode(op: &str, r: u32, a: u32, b: u32, constant: f64) -> Option<Instr> {
+                Some(match op {
+                    "input" => Instr::Input { r, arg: a, idx: b },
+                    "output" => Instr::Output { r, out: a, idx: b },
+                    "const" => Instr::Const { r, value: constant },
+                    $($uname => Instr::$un { r, a },)*
+                    $($bname => Instr::$bn { r, a, b },)*
+                    _ => return None,
+                })
+            }
+
+            /// The registers the instruction reads and the one it writes.
+            fn registers(&self) -> ([Option<u32>; 2], Option<u32>) {
+                match *self {
+                    Instr::Input { r, .. } | Instr::Const { r, .. } => ([None, None], Some(r)),
+                    Instr::Output { r, .. } => ([Some(r), None], None),
+                    $(Instr::$un { r, a } => ([Some(a), None], Some(r)),)*
+                    $(Instr::$bn { r, a, b } => ([Some(a), Some(b)], Some(r)),)*
+                }
+            }
+        }
+
+        /// Runs `code` on the register file `w`.
+        #[inline]
+        fn run(code: &[Instr], w: &mut [f64], args: &[&[f64]], outs: &mut [&mut [f64]]) {
+            for ins in code {
+                match *ins {
+                    Instr::Input { r, arg, idx } => w[r as usize] = args[arg as usize][idx as usize],
+                    Instr::Output { r, out, idx } => outs[out as usize][idx as usize] = w[r as usize],
+                    Instr::Const { r, value } => w[r as usize] = value,
+                    $(Instr::$un { r, a } => {
+                        let $ua = w[a as usize];
+                        w[r as usize] = $ue;
+                    })*
+                    $(Instr::$bn { r, a, b } => {
+                        let ($ba, $bb) = (w[a as usize], w[b as usize]);
+                        w[r as usize] = $be;
+                    })*
+                }
+            }
+        }
+
+        /// Runs `code` on `LANES` points at once (register `r` of lane `l` is `w[r][l]`),
+        /// lane `l` reading and writing point `points[l]`.
+        #[inline]
+        fn run_lanes(
+            code: &[Instr],
+            w: &mut [[f64; LANES]],
+            args: &[Strided<'_>],
+            outs: &mut [&mut [f64]],
+            out_sizes: &[usize],
+            points: [usize; LANES],
+        ) {
+            for ins in code {
+                match *ins {
+                    Instr::Input { r, arg, idx } => {
+                        let a = &args[arg as usize];
+                        w[r as usize] = std::array::from_fn(|l| {
+                            a.data[a.offset + points[l] * a.stride + idx as usize]
+                        });
+                    }
+                    Instr::Output { r, out, idx } => {
+                        let (o, size) = (&mut outs[out as usize], out_sizes[out as usize]);
+                        for l in 0..LANES {
+                            o[points[l] * size + idx as usize] = w[r as usize][l];
+                        }
+                    }
+                    Instr::Const { r, value } => w[r as usize] = [value; LANES],
+                    $(Instr::$un { r, a } => {
+                        let v = w[a as usize];
+                        w[r as usize] = std::array::from_fn(|l| {
+                            let $ua = v[l];
+                            $ue
+                        });
+                    })*
+                    $(Instr::$bn { r, a, b } => {
+                        let (va, vb) = (w[a as usize], w[b as usize]);
+                        w[r as usize] = std::array::from_fn(|l| {
+                            let ($ba, $bb) = (va[l], vb[l]);
+                            $be
+                        });
+                    })*
+                }
+            }
+        }
+    };
+}
+
+/// Points evaluated together by [`Tape::eval_many`]: one instruction dispatch serves them
+/// all, and the arithmetic of the lanes vectorises.
+pub const LANES: usize = 4;
+
+/// One argument of [`Tape::eval_many`] for every point: point `p`'s vector starts at
+/// `data[offset + p * stride]` (`stride = 0`: the same vector for every point).
+#[derive(Debug, Clone, Copy)]
+pub struct Strided<'a> {
+    /// The values.
+    pub data: &'a [f64],
+    /// Start of point 0's vector.
+    pub offset: usize,
+    /// Distance between consecutive points' vectors.
+    pub stride: usize,
+}
+
+fn truth(v: bool) -> f64 {
+    if v {
+        1.0
+    } else {
+        0.0
+    }
+}
+
+operations! {
+    unary: [
+        Assign "assign" |x| x;
+        Neg "neg" |x| -x;
+        Exp "exp" |x| x.exp();
+        Log "log" |x| x.ln();
+        Sqrt "sqrt" |x| x.sqrt();
+        Sq "sq" |x| x * x;
+        Twice "twice" |x| 2.0 * x;
+        Sin "sin" |x| x.sin();
+        Cos "cos" |x| x.cos();
+        Tan "tan" |x| x.tan();
+        Asin "asin" |x| x.asin();
+        Acos "acos" |x| x.acos();
+        Atan "atan" |x| x.atan();
+        Not "not" |x| truth(x == 0.0);
+        Floor "floor" |x| x.floor();
+        Ceil "ceil" |x| x.ceil();
+        Fabs "fabs" |x| x.abs();
+        Sign "sign" |x| if x > 0.0 { 1.0 } else if x < 0.0 { -1.0 } else { x * 0.0 };
+        Inv "inv" |x| 1.0 / x;
+        Sinh "sinh" |x| x.sinh();
+        Cosh "cosh" |x| x.cosh();
+        Tanh "tanh" |x| x.tanh();
+        Asinh "asinh" |x| x.asinh();
+        Acosh "acosh" |x| x.acosh();
+        Atanh "atanh" |x| x.atanh();
+        Log1p "log1p" |x| x.ln_1p();
+        Expm1 "expm1" |x| x.exp_m1();
+    ]
+    binary: [
+        Add "add" |x, y| x + y;
+        Sub "sub" |x, y| x - y;
+        Mul "mul" |x, y| x * y;
+        Div "div" |x, y| x / y;
+        Pow "pow" |x, y| x.powf(y);
+        ConstPow "constpow" |x, y| x.powf(y);
+        Lt "lt" |x, y| truth(x < y);
+        Le "le" |x, y| truth(x <= y);
+        Eq "eq" |x, y| truth(x == y);
+        Ne "ne" |x, y| truth(x != y);
+        And "and" |x, y| truth(x != 0.0 && y != 0.0);
+        Or "or" |x, y| truth(x != 0.0 || y != 0.0);
+        Fmod "fmod" |x, y| x % y;
+        Copysign "copysign" |x, y| x.copysign(y);
+        IfElseZero "if_else_zero" |x, y| if x != 0.0 { y } else { 0.0 };
+        Fmin "fmin" |x, y| x.min(y);
+        Fmax "fmax" |x, y| x.max(y);
+        Atan2 "atan2" |x, y| x.atan2(y);
+        Hypot "hypot" |x, y| x.hypot(y);
+    ]
+}
+
+thread_local! {
+    /// The register file, shared by every tape evaluated on this thread (grown on demand,
+    /// so evaluations allocate nothing once it is large enough).
+    static REGISTERS: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
+    /// The register file of [`Tape::eval_many`], `LANES` values per register.
+    static LANE_REGISTERS: RefCell<Vec<[f64; LANES]>> = const { RefCell::new(Vec::new()) };
+}
+
+/// A checked tape with its argument and output sizes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tape {
+    code: Vec<Instr>,
+    registers: usize,
+    inputs: Vec<usize>,
+    outputs: Vec<usize>,
+}
+
+fn operand(k: usize, what: &str, v: i64, limit: usize) -> Result<u32, TapeError> {
+    if v < 0 || v as u64 >= limit as u64 {
+        return Err(TapeError(format!(
+            "instruction {k}: {what} {v} out of range 0..{limit}"
+        )));
+    }
+    Ok(v as u32)
+}
+
+impl Tape {
+    /// A tape from raw instructions `[op, r, a, b]` (see the module documentation) and one
+    /// constant per instruction, `registers` registers, argument sizes `inputs` and output
+    /// sizes `outputs`. Every register read must have been written before.
+    pub fn new(
+        raw: &[[i64; 4]],
+        constants: &[f64],
+        registers: usize,
+        inputs: &[usize],
+        outputs: &[usize],
+    ) -> Result<Tape, TapeError> {
+        if constants.len() != raw.len() {
+            return Err(TapeError(format!(
+                "constants: expected one per instruction ({}), got {}",
+                raw.len(),
+                constants.len()
+            )));
+        }
+        if registers > u32::MAX as usize {
+            return Err(TapeError(format!("registers: {registers} is too many")));
+        }
+        let mut written = vec![false; registers];
+        let mut code = Vec::with_capacity(raw.len());
+        for (k, (&[op, r, a, b], &constant)) in raw.iter().zip(constants).enumerate() {
+            let name = usize::try_from(op)
+                .ok()
+                .and_then(|i| OP_NAMES.get(i))
+                .ok_or_else(|| {
+                    TapeError(format!(
+                        "instruction {k}: unknown operation code {op} (0..{})",
+                        OP_NAMES.len()
+                    ))
+                })?;
+            let r = operand(k, "register", r, registers)?;
+            let (a, b) = match *name {
+                "input" => {
+                    let arg = operand(k, "argument", a, inputs.len())?;
+                    (arg, operand(k, "argument entry", b, inputs[arg as usize])?)
+                }
+                "output" => {
+                    let out = operand(k, "output", a, outputs.len())?;
+                    (out, operand(k, "output entry", b, outputs[out as usize])?)
+                }
+                "const" => (0, 0),
+                _ => {
+                    let a = operand(k, "register", a, registers)?;
+                    let binary = BINARY.contains(name);
+                    (
+                        a,
+                        if binary {
+                            operand(k, "register", b, registers)?
+                        } else {
+                            0
+                        },
+                    )
+                }
+            };
+            let ins = Instr::decode(name, r, a, b, constant)
+                .ok_or_else(|| TapeError(format!("instruction {k}: unknown operation {name}")))?;
+            let (reads, write) = ins.registers();
+            if let Some(reg) = reads.into_iter().flatten().find(|&q| !written[q as usize]) {
+                return Err(TapeError(format!(
+                    "instruction {k}: register {reg} is read before it is written"
+                )));
+            }
+            if let Some(w) = write {
+                written[w as usize] = true;
+            }
+            code.push(ins);
+        }
+        Ok(Tape {
+            code,
+            registers,
+            inputs: inputs.to_vec(),
+            outputs: outputs.to_vec(),
+        })
+    }
+
+    /// Argument sizes.
+    pub fn inputs(&self) -> &[usize] {
+        &self.inputs
+    }
+
+    /// Output sizes.
+    pub fn outputs(&self) -> &[usize] {
+        &self.outputs
+    }
+
+    /// Number of instructions.
+    pub fn len(&self) -> usize {
+        self.code.len()
+    }
+
+    /// Whether the tape has no instructions.
+    pub fn is_empty(&self) -> bool {
+        self.code.is_empty()
+    }
+
+    /// Which entries of output `out` the tape writes.
+    pub fn written(&self, out: usize) -> Vec<bool> {
+        let mut w = vec![false; self.outputs.get(out).copied().unwrap_or(0)];
+        for ins in &self.code {
+            if let Instr::Output { out: o, idx, .. } = *ins {
+                if o as usize == out {
+                    w[idx as usize] = true;
+                }
+            }
+        }
+        w
+    }
+
+    /// Runs the tape. `args[i]` must have length `inputs()[i]` and `outs[j]` length
+    /// `outputs()[j]`; entries of an output the tape does not write are left as they are.
+    pub fn eval(&self, args: &[&[f64]], outs: &mut [&mut [f64]]) {
+        debug_assert!(args.iter().map(|a| a.len()).eq(self.inputs.iter().copied()));
+        debug_assert!(outs
+            .iter()
+            .map(|o| o.len())
+            .eq(self.outputs.iter().copied()));
+        REGISTERS.with_borrow_mut(|w| {
+            if w.len() < self.registers {
+                w.resize(self.registers, 0.0);
+            }
+            run(&self.code, w, args, outs);
+        });
+    }
+
+    /// Runs the tape at `count` points: argument `i` of point `p` is read from `args[i]`
+    /// (see [`Strided`]), output `j` of point `p` is written to
+    /// `outs[j][p * outputs()[j]..(p + 1) * outputs()[j]]`.
+    ///
+    /// # Panics
+    /// If an argument or output slice is too short for `count` points.
+    pub fn eval_many(&self, count: usize, args: &[Strided<'_>], outs: &mut [&mut [f64]]) {
+        if count == 0 {
+            return;
+        }
+        assert_eq!(args.len(), self.inputs.len(), "eval_many: argument count");
+        assert_eq!(outs.len(), self.outputs.len(), "eval_many: output count");
+        for (i, (a, &n)) in args.iter().zip(&self.inputs).enumerate() {
+            assert!(
+                a.offset + (count - 1) * a.stride + n <= a.data.len(),
+                "eval_many: argument {i} is too short for {count} points"
+            );
+        }
+        for (j, (o, &n)) in outs.iter().zip(&self.outputs).enumerate() {
+            assert!(
+                count * n <= o.len(),
+                "eval_many: output {j} is too short for {count} points"
+            );
+        }
+        LANE_REGISTERS.with_borrow_mut(|w| {
+            if w.len() < self.registers {
+                w.resize(self.registers, [0.0; LANES]);
+            }
+            for p0 in (0..count).step_by(LANES) {
+                // Lanes past the last point repeat it (and rewrite its identical outputs).
+                let points = std::array::from_fn(|l| (p0 + l).min(count - 1));
+                run_lanes(&self.code, w, args, outs, &self.outputs, points);
+            }
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Strided, Tape, OP_NAMES};
+
+    fn op(name: &str) -> i64 {
+        OP_NAMES.iter().position(|n| *n == name).unwrap() as i64
+    }
+
+    /// `out0 = [sin(x0) * x1 + 2]`.
+    fn sample() -> (Vec<[i64; 4]>, Vec<f64>) {
+        let code = vec![
+            [op("input"), 0, 0, 0],
+            [op("input"), 1, 0, 1],
+            [op("sin"), 0, 0, 0],
+            [op("mul"), 0, 0, 1],
+            [op("const"), 1, 0, 0],
+            [op("add"), 0, 0, 1],
+            [op("output"), 0, 0, 0],
+        ];
+        let consts = vec![0.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0];
+        (code, consts)
+    }
+
+    #[test]
+    fn evaluates_a_small_program() {
+        let (code, consts) = sample();
+        let tape = Tape::new(&code, &consts, 2, &[2], &[1]).unwrap();
+        let mut out = [0.0];
+        tape.eval(&[&[0.3, -1.5]], &mut [&mut out]);
+        assert_eq!(out[0], 0.3f64.sin() * -1.5 + 2.0);
+        assert_eq!(tape.written(0), vec![true]);
+    }
+
+    #[test]
+    fn many_points_equal_single_evaluations() {
+        let (code, consts) = sample();
+        let tape = Tape::new(&code, &consts, 2, &[2], &[1]).unwrap();
+        // points (x0, x1) interleaved with a padding entry: stride 3, offset 1
+        let data: Vec<f64> = (0..3 * 7).map(|i| 0.1 * i as f64 - 0.8).collect();
+        let mut many = vec![f64::NAN; 7];
+        let arg = Strided {
+            data: &data,
+            offset: 1,
+            stride: 3,
+        };
+        tape.eval_many(7, &[arg], &mut [&mut many]);
+        for (p, got) in many.iter().enumerate() {
+            let mut one = [0.0];
+            tape.eval(&[&data[1 + 3 * p..3 + 3 * p]], &mut [&mut one]);
+            assert_eq!(*got, one[0]);
+        }
+    }
+
+    #[test]
+    fn rejects_bad_indices() {
+        let (code, consts) = sample();
+        let err = |code: &[[i64; 4]], regs, inputs: &[usize], outputs: &[usize]| {
+            Tape::new(code, &consts, regs, inputs, outputs)
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(err(&code, 1, &[2], &[1]).contains("register 1 out of range"));
+        assert!(err(&code, 2, &[1], &[1]).contains("argument entry 1 out of range"));
+        assert!(err(&code, 2, &[2], &[0]).contains("output entry 0 out of range"));
+        let mut bad = code.clone();
+        bad[2][0] = 999;
+        assert!(err(&bad, 2, &[2], &[1]).contains("unknown operation code 999"));
+        let mut bad = code.clone();
+        bad[3] = [op("mul"), 0, 0, 1];
+        bad.swap(1, 3);
+        assert!(err(&bad, 2, &[2], &[1]).contains("read before it is written"));
+        assert!(Tape::new(&code, &consts[1..], 2, &[2], &[1])
+            .unwrap_err()
+            .to_string()
+            .contains("constants"));
+    }
+}

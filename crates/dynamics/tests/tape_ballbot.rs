@@ -1,0 +1,80 @@
+//! The ballbot traced from CasADi expressions and run as tapes reproduces the native
+//! num-dual model: `f`, Jacobian and Hessian, single and batched, and the structure.
+
+mod common;
+
+use common::tape_text::ballbot_tapes;
+use rusttraj_dynamics::{Ballbot, Dynamics};
+
+/// A small deterministic generator (no test dependency on a RNG crate).
+fn points(count: usize, width: usize, scale: f64, seed: u64) -> Vec<f64> {
+    let mut s = seed;
+    (0..count * width)
+        .map(|_| {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            scale * (2.0 * ((s >> 11) as f64 / (1u64 << 53) as f64) - 1.0)
+        })
+        .collect()
+}
+
+fn assert_close(what: &str, got: &[f64], want: &[f64], rel: f64) {
+    for (k, (g, w)) in got.iter().zip(want).enumerate() {
+        assert!(
+            (g - w).abs() <= rel * w.abs().max(1.0),
+            "{what}[{k}]: tape {g:e}, native {w:e}"
+        );
+    }
+}
+
+#[test]
+fn tapes_reproduce_the_native_ballbot() {
+    let (tape, native) = (ballbot_tapes(), Ballbot::default());
+    let count = 50;
+    let zs = points(count, 13, 1.2, 7);
+    let lams = points(count, 10, 2.0, 11);
+    let (nx, nz) = (10, 13);
+    let mut want = (vec![0.0; nx], vec![0.0; nx * nz], vec![0.0; nz * nz]);
+    let mut got = want.clone();
+    for p in 0..count {
+        let (x, u) = (&zs[p * nz..p * nz + nx], &zs[p * nz + nx..(p + 1) * nz]);
+        let lam = &lams[p * nx..(p + 1) * nx];
+        native.jacobian(x, u, &mut want.0, &mut want.1);
+        native.hessian(x, u, lam, &mut want.2);
+        tape.jacobian(x, u, &mut got.0, &mut got.1);
+        tape.hessian(x, u, lam, &mut got.2);
+        assert_close("f", &got.0, &want.0, 1e-12);
+        assert_close("jacobian", &got.1, &want.1, 1e-12);
+        assert_close("hessian", &got.2, &want.2, 1e-11);
+        tape.f(x, u, &mut got.0);
+        assert_close("f alone", &got.0, &want.0, 1e-12);
+    }
+    // Batched evaluation equals the single-point one exactly.
+    let (mut f, mut jac, mut hess) = (
+        vec![0.0; count * nx],
+        vec![0.0; count * nx * nz],
+        vec![0.0; count * nz * nz],
+    );
+    tape.jacobian_many(&zs, &mut f, &mut jac);
+    tape.hessian_many(&zs, &lams, &mut hess);
+    for p in [0, 17, count - 1] {
+        let (x, u) = (&zs[p * nz..p * nz + nx], &zs[p * nz + nx..(p + 1) * nz]);
+        tape.jacobian(x, u, &mut got.0, &mut got.1);
+        tape.hessian(x, u, &lams[p * nx..(p + 1) * nx], &mut got.2);
+        assert_eq!(&f[p * nx..(p + 1) * nx], &got.0[..]);
+        assert_eq!(&jac[p * nx * nz..(p + 1) * nx * nz], &got.1[..]);
+        assert_eq!(&hess[p * nz * nz..(p + 1) * nz * nz], &got.2[..]);
+    }
+}
+
+#[test]
+fn tape_patterns_cover_the_native_patterns() {
+    // CasADi's structural patterns may keep entries that cancel to zero at every point
+    // (the native patterns come from probing values), never fewer.
+    let (tape, native) = (ballbot_tapes(), Ballbot::default());
+    let covers = |t: Vec<bool>, n: Vec<bool>| t.iter().zip(&n).all(|(t, n)| *t || !*n);
+    assert!(covers(tape.jacobian_pattern(), native.jacobian_pattern()));
+    assert!(covers(tape.hessian_pattern(), native.hessian_pattern()));
+    assert_eq!(tape.planar_position(), native.planar_position());
+}
