@@ -86,8 +86,23 @@ def test_controller_saved_as_json_acts_the_same(plan, affine, tmp_path):
 def test_controller_from_dict_rejects_an_unknown_model(plan):
     d = rt.tvlqr(plan).to_dict()
     d["model"]["name"] = "unicycle"
-    with pytest.raises(ValueError, match="unicycle"):
+    with pytest.raises(ValueError, match="unicycle.*model="):
         Controller.from_dict(d)
+    with pytest.raises(ValueError, match="made for 'unicycle'"):
+        Controller.from_dict(d, model=rt.Ballbot())
+
+
+def test_controller_of_a_user_model_loads_with_the_model_given(tmp_path):
+    pytest.importorskip("casadi")
+    from rusttraj.benchmark.user_model import casadi_ballbot, with_model
+
+    sol = rt.solve(with_model(rt.tasks.ballbot("goto"), casadi_ballbot()), nodes=20)
+    assert sol.success
+    ctrl = rt.tvlqr(sol)
+    d = json.loads(json.dumps(ctrl.to_dict()))
+    loaded = Controller.from_dict(d, model=casadi_ballbot())
+    for t, x in zip([0.0, 1.1, 9.0], _probe_states(sol, 3), strict=True):
+        assert np.array_equal(loaded.u(t, x), ctrl.u(t, x))
 
 
 def test_solution_to_csv_has_named_columns_that_read_back_exactly(plan, tmp_path):

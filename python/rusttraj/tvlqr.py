@@ -346,7 +346,7 @@ class Controller:
 
         model = self.plan.model
         return {
-            "model": {"name": model.name, "params": model.params},
+            "model": {"name": model.name, "params": model.params, "nx": model.nx, "nu": model.nu},
             "T": self.T,
             "plan_T": self.plan.T,
             "h": self.plan.h,
@@ -369,13 +369,23 @@ class Controller:
         }
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> Controller:
-        """Inverse of `to_dict`."""
-        models = {m._name: m for m in Model.__subclasses__()}
-        name = d["model"]["name"]
-        if name not in models:
-            raise ValueError(f"model: unknown model {name!r}; allowed: {', '.join(models)}")
-        model = models[name](params=d["model"]["params"])
+    def from_dict(cls, d: dict[str, Any], model: Model | None = None) -> Controller:
+        """Inverse of `to_dict`. A built-in model is rebuilt from its name and parameters;
+        a user model (`Model.from_casadi`) has no such name: pass it as `model`."""
+        saved = d["model"]
+        if model is None:
+            models = {m._name: m for m in Model.__subclasses__() if m._name}
+            if saved["name"] not in models:
+                raise ValueError(
+                    f"model: {saved['name']!r} is not a built-in model ({', '.join(models)}); "
+                    "pass the model as from_dict(d, model=...)"
+                )
+            model = models[saved["name"]](params=saved["params"])
+        elif (model.name, model.nx, model.nu) != (saved["name"], saved["nx"], saved["nu"]):
+            raise ValueError(
+                f"model: the controller was made for {saved['name']!r} (nx={saved['nx']}, "
+                f"nu={saved['nu']}), got {model.name!r} (nx={model.nx}, nu={model.nu})"
+            )
         nx, nu = model.nx, model.nu
         h = float(d["h"])
 
