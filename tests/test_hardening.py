@@ -260,6 +260,20 @@ def test_simulate_saturates_at_the_input_bounds(bounded_plan):
     np.testing.assert_array_equal(a.u, b.u)
 
 
+@pytest.mark.parametrize("name, value", [("m_t", 1e308), ("m_t", 1e-300), ("g", 1e12)])
+def test_parameters_that_overflow_f_are_rejected_with_their_range(name, value):
+    with pytest.raises(ValueError, match=rf"'{name}' = .* outside its plausible range \["):
+        rt.Ballbot(params={name: value})
+
+
+def test_parameters_at_the_edge_of_their_range_keep_f_finite():
+    x = np.array([0.1, -0.3, -0.2, 0.4, 0.7, 1.1, 2.0, 3.0, -1.0, -2.0])
+    for name, default in rt.Ballbot().params.items():
+        for factor in (1e-3, 1e3):
+            f = rt.Ballbot(params={name: default * factor}).f(x, [0.5, -1.0, 2.0])
+            assert np.all(np.isfinite(f)), (name, factor)
+
+
 @pytest.mark.parametrize("t", [np.nan, [0.1, np.nan]])
 def test_interpolate_nan_is_a_value_error(goto, t):
     with pytest.raises(ValueError, match="t: times must not be NaN"):

@@ -8,9 +8,13 @@ import numpy as np
 
 
 def as_float_array(value: Any, name: str) -> np.ndarray:
-    """`value` as a float64 array; TypeError if it is not numeric."""
+    """`value` as a float64 array; TypeError if it is not real numbers (complex values,
+    strings and ragged nests are refused rather than cast)."""
     try:
-        arr = np.asarray(value, dtype=np.float64)
+        arr = np.asarray(value)
+        if arr.dtype.kind in "cUS":
+            raise TypeError(f"dtype {arr.dtype} is not real")
+        arr = arr.astype(np.float64, copy=False)
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name}: expected an array of real numbers ({exc})") from None
     return arr

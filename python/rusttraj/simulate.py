@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ._validate import as_float_array
 from .models import Ballbot, Model, Quadrotor
 from .tvlqr import Controller, Piecewise, PlanTable, integrate_segments, plan_goal_input, tvlqr
 
@@ -160,12 +161,12 @@ def simulate(
     nx, nu = plan_model.nx, plan_model.nu
     T = float(sol.T)
     t_final = T if t_final is None else float(t_final)
-    if not t_final > 0:
-        raise ValueError(f"t_final: expected a positive duration, got {t_final}")
-    if samples < 2:
-        raise ValueError("samples: expected at least 2")
+    if not (np.isfinite(t_final) and t_final > 0):
+        raise ValueError(f"t_final: expected a finite positive duration, got {t_final}")
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 2:
+        raise ValueError(f"samples: expected an integer >= 2, got {samples!r}")
     d_in, d_state = _disturbances(disturbance)
-    x_start = np.asarray(sol.x[0] if x0 is None else x0, dtype=np.float64).copy()
+    x_start = as_float_array(sol.x[0] if x0 is None else x0, "x0").copy()
     if x_start.shape != (nx,) or not np.all(np.isfinite(x_start)):
         raise ValueError(f"x0: expected a finite state of shape ({nx},)")
     closed = controller is not None
@@ -193,7 +194,10 @@ def simulate(
 
     # Measurement noise, zero-order hold at control_rate.
     if noise is not None:
-        std = np.broadcast_to(np.asarray(noise, dtype=np.float64), (nx,))
+        std = as_float_array(noise, "noise")
+        if std.shape not in ((), (nx,)) or not np.all(np.isfinite(std)) or np.any(std < 0):
+            raise ValueError(f"noise: expected a finite std >= 0, scalar or of shape ({nx},)")
+        std = np.broadcast_to(std, (nx,))
         n_ticks = int(np.ceil(t_final * control_rate)) + 1
         noise_tab = np.random.default_rng(seed).standard_normal((n_ticks, nx)) * std
         ticks = np.arange(n_ticks) / control_rate

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.polynomial import chebyshev
 
+from ._validate import as_float_array
 from .models import Model, Quadrotor
 
 # Chebyshev-Gauss points per plan interval (polynomial degree CHEB_POINTS - 1).
@@ -432,7 +433,7 @@ def default_weights(model: Model) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _matrix(value: Any, name: str, n: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64)
+    arr = as_float_array(value, name)
     if arr.shape == (n,):
         arr = np.diag(arr)
     if arr.shape != (n, n):

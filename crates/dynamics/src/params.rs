@@ -3,7 +3,7 @@
 use std::fmt;
 
 /// A bad parameter override: unknown name, or a value out of range (built-in models take
-/// finite positive values, tape models any finite value).
+/// finite positive values within a plausible range, tape models any finite value).
 #[derive(Debug, Clone, PartialEq)]
 pub enum ParamError {
     /// The name is not a parameter of the model.
@@ -22,7 +22,22 @@ pub enum ParamError {
         /// What the parameter accepts, e.g. "a finite positive number".
         expected: &'static str,
     },
+    /// The value is more than [`PLAUSIBLE_FACTOR`] away from the default, where the
+    /// dynamics can overflow (`m_t = 1e308`) or stop describing a robot of this kind.
+    Implausible {
+        /// The parameter.
+        name: String,
+        /// The value given.
+        value: f64,
+        /// Smallest accepted value.
+        lo: f64,
+        /// Largest accepted value.
+        hi: f64,
+    },
 }
+
+/// Parameters may differ from their defaults by at most this factor either way.
+pub const PLAUSIBLE_FACTOR: f64 = 1e3;
 
 impl fmt::Display for ParamError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -37,6 +52,16 @@ impl fmt::Display for ParamError {
                 value,
                 expected,
             } => write!(f, "params: '{name}' must be {expected}, got {value}"),
+            ParamError::Implausible {
+                name,
+                value,
+                lo,
+                hi,
+            } => write!(
+                f,
+                "params: '{name}' = {value:e} is outside its plausible range [{lo:e}, {hi:e}] \
+                 (within a factor {PLAUSIBLE_FACTOR:e} of the default)"
+            ),
         }
     }
 }
@@ -52,21 +77,31 @@ pub trait Parameters: Default + Clone {
     /// Mutable access to `name`, if it is a parameter.
     fn slot(&mut self, name: &str) -> Option<&mut f64>;
 
-    /// Set one parameter; it must exist and be finite and positive.
+    /// Set one parameter; it must exist, be finite and positive, and lie within
+    /// [`PLAUSIBLE_FACTOR`] of its default.
     fn set(&mut self, name: &str, value: f64) -> Result<(), ParamError> {
         let allowed = Self::NAMES;
         let canonical = allowed.iter().find(|n| **n == name).copied();
         match (self.slot(name), canonical) {
             (Some(slot), Some(canonical)) => {
-                if value.is_finite() && value > 0.0 {
-                    *slot = value;
-                    Ok(())
-                } else {
+                let default = Self::default().get(canonical).unwrap_or(1.0);
+                let (lo, hi) = (default / PLAUSIBLE_FACTOR, default * PLAUSIBLE_FACTOR);
+                if !(value.is_finite() && value > 0.0) {
                     Err(ParamError::Invalid {
                         name: canonical.to_string(),
                         value,
                         expected: "a finite positive number",
                     })
+                } else if !(lo..=hi).contains(&value) {
+                    Err(ParamError::Implausible {
+                        name: canonical.to_string(),
+                        value,
+                        lo,
+                        hi,
+                    })
+                } else {
+                    *slot = value;
+                    Ok(())
                 }
             }
             _ => Err(ParamError::Unknown {
