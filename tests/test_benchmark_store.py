@@ -31,6 +31,7 @@ inits = ["linear"]
 solvers = ["ipopt"]
 """
 RUNS = 6
+TRIALS = 12  # concurrent creations of a new store (the race showed in ~1 of 20)
 
 
 def _row(key, status="solve_succeeded", **extra):
@@ -88,7 +89,7 @@ def _create(directory, barrier):
 
 def test_concurrent_creation_of_a_new_store(tmp_path):
     ctx = multiprocessing.get_context("fork")
-    for trial in range(4):
+    for trial in range(TRIALS):
         directory = tmp_path / f"d{trial}"
         barrier = ctx.Barrier(4)
         procs = [ctx.Process(target=_create, args=(directory, barrier)) for _ in range(4)]

@@ -8,15 +8,17 @@ and the results are queryable with any SQLite client (`sqlite3 DIR/results.sqlit
 a study is still writing. Only the coordinating processes write; workers return rows.
 
 Several coordinators (`rusttraj bench run` started twice on one directory) share a store:
-the schema is created in one write transaction, and a coordinator claims each run (table
-`claims`) before solving it, so that no run is solved twice. A claim whose process is gone
-(same host, process id and start time no longer running) is taken over. SQLite's WAL mode
-needs all processes on one host, so claims are only checked on this host.
+the schema is created under a file lock (`.results.sqlite.lock`), and a coordinator
+claims each run (table `claims`) before solving it, so that no run is solved twice. A
+claim whose process is gone (same host, process id and start time no longer running) is
+taken over. SQLite's WAL mode needs all processes on one host, so claims are only
+checked on this host.
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import json
 import os
 import socket
@@ -27,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 FILENAME = "results.sqlite"
+LOCK_NAME = ".results.sqlite.lock"  # held while a process creates or upgrades the store
 FORMAT = "rusttraj-benchmark"
 SCHEMA_VERSION = "1"
 
@@ -106,6 +109,19 @@ def _write(con: sqlite3.Connection) -> Iterator[None]:
     con.execute("COMMIT")
 
 
+@contextlib.contextmanager
+def _creation_lock(directory: Path) -> Iterator[None]:
+    """Serialises store creation across processes: while one process turns a new file into
+    a WAL database, SQLite may answer another one "database is locked" at once instead of
+    waiting. The lock goes with the process, so a killed process leaves none behind."""
+    with open(directory / LOCK_NAME, "a", encoding="ascii") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
 def _process_token(pid: int) -> str | None:
     """`host:pid:start time` of a running process on this host (None if none runs), so that
     a reused process id does not look like the original process."""
@@ -152,19 +168,21 @@ class Store:
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
         path = d / FILENAME
-        try:
-            con = _connect(path)
-            with _write(con):
-                tables = {
-                    r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")
-                }
-                if not tables:
-                    cls._create_schema(con)
-                elif "meta" in tables:
-                    con.execute(_CLAIMS_TABLE)  # stores written before claims existed
-        except sqlite3.DatabaseError as exc:
-            raise StoreError(f"{path}: not a rusttraj benchmark store ({exc})") from None
-        return cls._checked(con, d)
+        with _creation_lock(d):
+            try:
+                con = _connect(path)
+                with _write(con):
+                    tables = {
+                        r[0]
+                        for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")
+                    }
+                    if not tables:
+                        cls._create_schema(con)
+                    elif "meta" in tables:
+                        con.execute(_CLAIMS_TABLE)  # stores written before claims existed
+            except sqlite3.DatabaseError as exc:
+                raise StoreError(f"{path}: not a rusttraj benchmark store ({exc})") from None
+            return cls._checked(con, d)
 
     @staticmethod
     def _create_schema(con: sqlite3.Connection) -> None:
