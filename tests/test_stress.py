@@ -248,3 +248,30 @@ def test_tvlqr_and_simulate(plan, Q, R, x0, noise, t_final, samples, saturate):
     sim = call(rt.simulate, plan, ctrl, saturate=saturate, control_rate=50.0, **kwargs)
     if sim is not None:
         assert isinstance(sim.status, str)
+
+
+USER_F = [
+    lambda x, u: x,
+    lambda x, u: x * u[0],
+    lambda x, u: x[:1],
+    lambda x, u: 1 / x,
+    lambda x, u: "not an expression",
+]
+
+
+@settings(STRESS, max_examples=30)
+@given(
+    nx=st.one_of(st.integers(-1, 4), st.sampled_from([10**12, 2.5, None])),
+    nu=st.one_of(st.integers(-1, 3), st.sampled_from([2**70, "1"])),
+    which=st.integers(0, len(USER_F) - 1),
+    x=arrays((1, 2, 3, 4)),
+    u=arrays((1, 2, 3)),
+)
+def test_user_models(nx, nu, which, x, u):
+    pytest.importorskip("casadi")
+    model = call(rt.Model.from_casadi, USER_F[which], nx, nu)
+    if model is not None:
+        out = call(model.f, x, u)
+        if out is not None:
+            assert out.dtype == np.float64 and out.shape[-1] == model.nx
+        call(model.jacobians, x, u)
