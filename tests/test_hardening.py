@@ -288,8 +288,8 @@ def test_interpolate_rejects_2d_times(goto):
 # Item 10: start-up.
 
 
-def test_import_and_help_do_not_load_matplotlib_or_scipy():
-    probe = "import sys; print(sorted(m for m in ('matplotlib', 'scipy') if m in sys.modules))"
+def test_import_and_help_do_not_load_matplotlib_scipy_or_casadi():
+    probe = "import sys; print(sorted(m for m in ('matplotlib', 'scipy', 'casadi') if m in sys.modules))"
     proc = run_python(f"import rusttraj\n{probe}")
     assert proc.returncode == 0 and proc.stdout.strip() == "[]", proc.stdout + proc.stderr
     proc = run_python(
