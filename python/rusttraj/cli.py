@@ -207,6 +207,17 @@ def _bench_peers(args: argparse.Namespace) -> int:
     return 0 if all(r["same_objective"] for r in rows) else 1
 
 
+def _bench_user_model(args: argparse.Namespace) -> int:
+    from .benchmark import user_model
+
+    try:
+        text = user_model.report(repeats=args.repeats)
+    except ImportError as exc:
+        return _fail(f"{exc}; the user-model path needs: pip install 'rusttraj[casadi]'")
+    print(text)
+    return 0
+
+
 def _report(args: argparse.Namespace) -> int:
     from .benchmark import StoreError, write_report
 
@@ -346,6 +357,13 @@ def build_parser() -> argparse.ArgumentParser:
     peers.add_argument("--nodes", type=int, default=100)
     peers.add_argument("--repeats", type=_positive, default=3)
     peers.set_defaults(func=_bench_peers)
+    user = bench_sub.add_parser(
+        "user-model",
+        help="the ballbot from CasADi expressions vs the native model: graph transfer, "
+        "per-point derivatives, one_obstacle solve (needs rusttraj[casadi])",
+    )
+    user.add_argument("--repeats", type=_positive, default=3)
+    user.set_defaults(func=_bench_user_model)
     report = sub.add_parser("report", help="rebuild figures and report of a study directory")
     report.add_argument("dir", metavar="DIR")
     report.set_defaults(func=_report)

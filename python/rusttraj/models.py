@@ -62,6 +62,11 @@ class Model:
         """The physical parameters, by name."""
         return dict(self._core.parameters())
 
+    @property
+    def has_position(self) -> bool:
+        """Whether the model has a planar position (which obstacles act on)."""
+        return self._core.planar_position() is not None
+
     def position(self, x: Any) -> np.ndarray:
         """Planar position `(K, 2)` (or `(2,)`) of states `x`; obstacles act on it."""
         xs, single = batch(x, "x", self.nx)

@@ -42,7 +42,7 @@ class Simulation:
     it was not reached): `final_error` is `||x - x_goal||_inf`, `final_plan_error`
     `||x - x*(t_final)||_inf`, `final_position_error` the distance to the goal position; the
     max deviations are over the samples reached. Positions in metres (the model's planar
-    position; xyz for the quadrotor)."""
+    position; xyz for the quadrotor; NaN for a model without a planar position)."""
 
     t: np.ndarray
     x: np.ndarray
@@ -98,13 +98,14 @@ class Accuracy:
 
 
 def position(model: Model, x: np.ndarray) -> np.ndarray:
-    """Positions `(K, 2)` (planar; `(K, 3)` xyz for the quadrotor) of states `(K, nx)`."""
+    """Positions `(K, 2)` (planar; `(K, 3)` xyz for the quadrotor) of states `(K, nx)`; NaN
+    for a model without a planar position."""
     x = np.atleast_2d(np.asarray(x, dtype=np.float64))
     if isinstance(model, Quadrotor):
         return x[:, :3].copy()
     out = np.full((x.shape[0], 2), np.nan)
     good = np.all(np.isfinite(x), axis=1)
-    if np.any(good):
+    if model.has_position and np.any(good):
         out[good] = model.position(x[good])
     return out
 
