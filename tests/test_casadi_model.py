@@ -212,3 +212,67 @@ def test_cartpole_swing_up_with_both_solvers(cart, solver):
     x_final = sol.x[-1]
     np.testing.assert_allclose(x_final, [0, np.pi, 0, 0], atol=1e-6)
     assert sol.max_violation <= 1e-6
+
+
+def test_model_facts_are_the_models_own(cart, ballbot, quadrotor):
+    facts = ballbot.facts
+    assert facts.state_units[:2] == ["rad", "rad/s"] and facts.input_units == ["N m"] * 3
+    assert facts.tilt_states == [0, 2] and facts.heading_state == 4 and facts.height is None
+    assert facts.clearance == ballbot.params["r_b"]
+    q = quadrotor.facts
+    np.testing.assert_allclose(q.rest_input, [quadrotor.hover_thrust] * 4)
+    assert q.height == (2, 1.0) and q.tilt_states == [3, 4] and q.clearance == 0.25
+    # A user model without facts: identity weights, zero rest input, no angles.
+    plain = cart.facts
+    assert plain.lqr_q == [1.0] * 4 and plain.lqr_r == [1.0] and plain.rest_input == [0.0]
+    assert plain.state_units == ["-"] * 4 and plain.tilt_states == [] and plain.clearance == 0.0
+
+
+def test_casadi_ballbot_carries_the_native_facts(ballbot_ca, ballbot):
+    a, b = ballbot_ca.facts, ballbot.facts
+    for field in (
+        "state_units",
+        "input_units",
+        "lqr_q",
+        "lqr_r",
+        "rest_input",
+        "wrapped_states",
+        "tilt_states",
+        "heading_state",
+        "clearance",
+    ):
+        assert getattr(a, field) == getattr(b, field), field
+    assert pickle.loads(pickle.dumps(ballbot_ca)).facts.lqr_q == b.lqr_q
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "exc", "words"),
+    [
+        ({"lqr_weights": ([1, 1], [1])}, ValueError, r"lqr_weights \(Q\): expected 3 numbers"),
+        ({"lqr_weights": ([1, 1, 1], [0.0])}, ValueError, r"lqr_weights \(R\): expected finite"),
+        ({"rest_input": [0, 0]}, ValueError, "rest_input: expected 1 numbers"),
+        ({"tilt_states": [3]}, ValueError, "tilt_states: state indices must be in 0..2"),
+        ({"state_units": ["m"]}, ValueError, "state_units: expected 3 names, got 1"),
+        ({"clearance": -1.0}, ValueError, "clearance: expected a finite value >= 0"),
+    ],
+)
+def test_bad_facts_name_the_argument(kwargs, exc, words):
+    with pytest.raises(exc, match=words):
+        rt.Model.from_casadi(lambda x, u: ca.vertcat(x[1], u[0], x[0]), nx=3, nu=1, **kwargs)
+
+
+def test_user_model_is_tracked_and_simulated(cart):
+    problem = rt.Problem(
+        cart,
+        [0, 0, 0, 0],
+        [0, np.pi, 0, 0],
+        [0.1] * 4,
+        [0.1],
+        t_bounds=(2.0, 2.0),
+        input_bounds=([-20.0], [20.0]),
+    )
+    sol = rt.solve(problem, scheme="hermite_simpson", nodes=30)
+    ctrl = rt.tvlqr(sol)
+    sim = rt.simulate(sol, ctrl, model=cart.with_params({"m_p": 0.33}))
+    assert sim.status == "ok" and sim.final_error < 0.2
+    assert np.isnan(sim.final_position_error)  # no planar position

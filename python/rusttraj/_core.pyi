@@ -20,8 +20,47 @@ class Tape:
     ) -> None: ...
     def __len__(self) -> int: ...
 
+class ModelFacts:
+    def __init__(
+        self,
+        nx: int,
+        nu: int,
+        state_units: list[str] | None = None,
+        input_units: list[str] | None = None,
+        lqr_q: list[float] | None = None,
+        lqr_r: list[float] | None = None,
+        rest_input: list[float] | None = None,
+        wrapped_states: list[int] | None = None,
+        tilt_states: list[int] | None = None,
+        heading_state: int | None = None,
+        height: tuple[int, float] | None = None,
+        clearance: float = 0.0,
+    ) -> None: ...
+    @property
+    def state_units(self) -> list[str]: ...
+    @property
+    def input_units(self) -> list[str]: ...
+    @property
+    def lqr_q(self) -> list[float]: ...
+    @property
+    def lqr_r(self) -> list[float]: ...
+    @property
+    def rest_input(self) -> list[float]: ...
+    @property
+    def wrapped_states(self) -> list[int]: ...
+    @property
+    def tilt_states(self) -> list[int]: ...
+    @property
+    def heading_state(self) -> int | None: ...
+    @property
+    def height(self) -> tuple[int, float] | None: ...
+    @property
+    def clearance(self) -> float: ...
+
 class Model:
     def __init__(self, name: str, params: dict[str, float] | None = None) -> None: ...
+    @property
+    def facts(self) -> ModelFacts: ...
     @staticmethod
     def from_tapes(
         name: str,
@@ -29,6 +68,7 @@ class Model:
         input_names: list[str],
         parameters: list[tuple[str, float]],
         planar_position: list[tuple[int, float]] | None,
+        facts: ModelFacts,
         f: Tape,
         jacobian: Tape,
         hessian: Tape,

@@ -47,6 +47,7 @@ class ModelTapes:
     input_names: tuple[str, ...]
     params: tuple[tuple[str, float], ...]
     planar_position: tuple[tuple[int, float], tuple[int, float]] | None
+    facts: tuple[tuple[str, Any], ...]
     f: RawTape
     jacobian: RawTape
     hessian: RawTape
@@ -65,6 +66,7 @@ class UserModel(Model):
             list(tapes.input_names),
             [tuple(p) for p in tapes.params],
             None if tapes.planar_position is None else [tuple(p) for p in tapes.planar_position],
+            _core.ModelFacts(len(tapes.state_names), len(tapes.input_names), **dict(tapes.facts)),
             tapes.f.build(),
             tapes.jacobian.build(),
             tapes.hessian.build(),
@@ -144,6 +146,74 @@ def _position(value: Any, nx: int) -> tuple[tuple[int, float], tuple[int, float]
             raise ValueError(f"planar_position: state index must be in 0..{nx - 1}, got {i!r}")
         out.append((int(i), _real(s, "planar_position (scale)")))
     return out[0], out[1]
+
+
+def _floats(value: Any, name: str, n: int) -> list[float]:
+    arr = np.asarray(value, dtype=np.float64) if value is not None else None
+    if arr is None or arr.shape != (n,):
+        raise ValueError(f"{name}: expected {n} numbers, got {value!r}")
+    return arr.tolist()
+
+
+def _indices(value: Any, name: str, nx: int) -> list[int]:
+    if isinstance(value, (str, bytes)):
+        raise TypeError(f"{name}: expected a list of state indices")
+    out = []
+    for i in value:
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < nx:
+            raise ValueError(f"{name}: state indices must be in 0..{nx - 1}, got {i!r}")
+        out.append(int(i))
+    return out
+
+
+def _facts(
+    nx: int,
+    nu: int,
+    state_units: Any,
+    input_units: Any,
+    lqr_weights: Any,
+    rest_input: Any,
+    wrapped_states: Any,
+    tilt_states: Any,
+    heading_state: Any,
+    clearance: Any,
+) -> tuple[tuple[str, Any], ...]:
+    """The keyword arguments of `_core.ModelFacts`, checked (errors name the argument)."""
+    facts: dict[str, Any] = {"clearance": _real(clearance, "clearance")}
+    if state_units is not None:
+        facts["state_units"] = list(_names_any(state_units, "state_units", nx))
+    if input_units is not None:
+        facts["input_units"] = list(_names_any(input_units, "input_units", nu))
+    if lqr_weights is not None:
+        try:
+            q, r = lqr_weights
+        except (TypeError, ValueError):
+            raise ValueError("lqr_weights: expected (q_diagonal, r_diagonal)") from None
+        facts["lqr_q"] = _floats(q, "lqr_weights (Q)", nx)
+        facts["lqr_r"] = _floats(r, "lqr_weights (R)", nu)
+    if rest_input is not None:
+        facts["rest_input"] = _floats(rest_input, "rest_input", nu)
+    if wrapped_states is not None:
+        facts["wrapped_states"] = _indices(wrapped_states, "wrapped_states", nx)
+    if tilt_states is not None:
+        facts["tilt_states"] = _indices(tilt_states, "tilt_states", nx)
+    if heading_state is not None:
+        facts["heading_state"] = _indices([heading_state], "heading_state", nx)[0]
+    try:
+        _core.ModelFacts(nx, nu, **facts)
+    except ValueError as exc:
+        raise ValueError(str(exc)) from None
+    return tuple(facts.items())
+
+
+def _names_any(value: Any, name: str, n: int) -> tuple[str, ...]:
+    """`n` strings (not necessarily unique)."""
+    if isinstance(value, str) or not all(isinstance(v, str) for v in value):
+        raise TypeError(f"{name}: expected a list of {n} strings")
+    names = tuple(value)
+    if len(names) != n:
+        raise ValueError(f"{name}: expected {n} names, got {len(names)}")
+    return names
 
 
 def _casadi() -> Any:
@@ -255,6 +325,14 @@ def from_casadi(
     input_names: Sequence[str] | None = None,
     params: dict[str, float] | None = None,
     planar_position: Any = None,
+    state_units: Sequence[str] | None = None,
+    input_units: Sequence[str] | None = None,
+    lqr_weights: tuple[Any, Any] | None = None,
+    rest_input: Any = None,
+    wrapped_states: Sequence[int] | None = None,
+    tilt_states: Sequence[int] | None = None,
+    heading_state: int | None = None,
+    clearance: float = 0.0,
 ) -> UserModel:
     """A model `xdot = f(x, u)` from CasADi expressions, evaluated in Rust.
 
@@ -263,6 +341,13 @@ def from_casadi(
     SX column or a list of `nx` expressions). `params` are named constants whose values
     can be changed later (`with_params`). `planar_position=((ix, sx), (iy, sy))` maps the
     state to a planar position (`p = (sx x[ix], sy x[iy])`) for obstacles.
+
+    The model's facts, all optional: units of the states and inputs (for plots), the
+    default TVLQR weights `lqr_weights=(q_diagonal, r_diagonal)` (identity otherwise), the
+    input that holds the model at rest (`rest_input`, zero otherwise; the start of the
+    goal's equilibrium-input search), which states are angles (`wrapped_states`), tilt
+    angles beyond which a simulation has fallen over (`tilt_states`), the heading state
+    and the default obstacle clearance.
     """
     if not callable(f):
         raise TypeError(f"f: expected a callable f(x, u) returning xdot, got {type(f).__name__}")
@@ -275,6 +360,18 @@ def from_casadi(
         raise TypeError("params: expected a dict {name: value} or None")
     param_items = tuple((str(k), _real(v, f"params[{k!r}]")) for k, v in (params or {}).items())
     position = _position(planar_position, nx)
+    facts = _facts(
+        nx,
+        nu,
+        state_units,
+        input_units,
+        lqr_weights,
+        rest_input,
+        wrapped_states,
+        tilt_states,
+        heading_state,
+        clearance,
+    )
     ca = _casadi()
 
     x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
@@ -305,6 +402,7 @@ def from_casadi(
         input_names=inputs,
         params=param_items,
         planar_position=position,
+        facts=facts,
         f=_serialise(ca, f_fun, "f"),
         jacobian=_serialise(ca, jac_fun, "f"),
         hessian=_serialise(ca, hess_fun, "f", mirror=True),

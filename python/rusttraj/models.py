@@ -63,6 +63,13 @@ class Model:
         return dict(self._core.parameters())
 
     @property
+    def facts(self) -> _core.ModelFacts:
+        """Units, default TVLQR weights (`lqr_q`, `lqr_r`), the rest input, the angle,
+        tilt and heading states, the height of a 3D robot and the default obstacle
+        clearance."""
+        return self._core.facts
+
+    @property
     def has_position(self) -> bool:
         """Whether the model has a planar position (which obstacles act on)."""
         return self._core.planar_position() is not None
@@ -109,12 +116,15 @@ class Model:
         input_names: Sequence[str] | None = None,
         params: dict[str, float] | None = None,
         planar_position: Any = None,
+        **facts: Any,
     ) -> Model:
         """A user model `xdot = f(x, u)` written with CasADi expressions and evaluated in
         Rust (needs `rusttraj[casadi]`). `f` is called once on SX symbols `x (nx)`, `u (nu)`
         (and `p`, a dict of SX symbols, when `params` is given); the exact sparse Jacobian
         and Hessian come from CasADi. `planar_position=((ix, sx), (iy, sy))` gives the
-        position obstacles act on. See `docs/user-models.md`."""
+        position obstacles act on. Keyword `facts` (units, TVLQR weights, rest input, angle
+        states, clearance) are described in `casadi_model.from_casadi` and
+        `docs/user-models.md`."""
         from .casadi_model import from_casadi
 
         return from_casadi(
@@ -126,6 +136,7 @@ class Model:
             input_names=input_names,
             params=params,
             planar_position=planar_position,
+            **facts,
         )
 
     def __repr__(self) -> str:
@@ -165,3 +176,17 @@ class Quadrotor(Model):
         """Thrust per rotor at hover, `m g / 4`."""
         p = self.params
         return p["m"] * p["g"] / 4.0
+
+
+# The built-in models by name: the one place in Python that maps a name to a model.
+BUILT_IN: dict[str, type[Model]] = {cls._name: cls for cls in (Ballbot, Quadrotor)}
+
+
+def built_in(name: str, params: dict[str, float] | None = None) -> Model:
+    """The built-in model called `name` with parameter overrides."""
+    if name not in BUILT_IN:
+        raise ValueError(
+            f"model: {name!r} is not a built-in model; allowed: {', '.join(BUILT_IN)} "
+            "(a user model is rebuilt with Model.from_casadi or by pickling)"
+        )
+    return BUILT_IN[name](params=params)

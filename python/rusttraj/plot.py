@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .models import Model, Quadrotor
+from .models import Model
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -30,39 +30,16 @@ def _figure(**kwargs: Any) -> Figure:
     return Figure(**kwargs)
 
 
-_UNITS = {
-    "ballbot": {"d": "rad/s", "": "rad", "input": "N m"},
-    "quadrotor": {
-        "px": "m",
-        "py": "m",
-        "pz": "m",
-        "roll": "rad",
-        "pitch": "rad",
-        "yaw": "rad",
-        "vx": "m/s",
-        "vy": "m/s",
-        "vz": "m/s",
-        "p": "rad/s",
-        "q": "rad/s",
-        "r": "rad/s",
-        "input": "N",
-    },
-}
-
-
 def state_unit(model: Model, name: str) -> str:
-    """Unit of a state, by name."""
-    units = _UNITS.get(model.name, {})
-    if name in units:
-        return units[name]
-    if model.name == "ballbot":
-        return units["d"] if name.startswith("d") else units[""]
-    return "-"
+    """Unit of a state, by name, from the model's facts ("-" if unknown)."""
+    names = model.state_names
+    return model.facts.state_units[names.index(name)] if name in names else "-"
 
 
 def input_unit(model: Model) -> str:
-    """Unit of the inputs."""
-    return _UNITS.get(model.name, {}).get("input", "-")
+    """Unit of the inputs (their units joined by ", " if they differ)."""
+    units = list(dict.fromkeys(model.facts.input_units))
+    return ", ".join(units) if units else "-"
 
 
 def _save(fig: Figure, path: str | Path | None) -> Figure:
@@ -169,7 +146,7 @@ def path(sol: Any, sim: Any = None, path: str | Path | None = None) -> Figure:
     model = prob.model
     _, x, _ = _fine(sol)
     runs = _sims(sim)
-    if isinstance(model, Quadrotor):
+    if model.facts.height is not None:
         return _save(_path3d(sol, x, runs), path)
     p = model.position(x)
     from matplotlib.patches import Circle

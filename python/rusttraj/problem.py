@@ -9,7 +9,7 @@ import numpy as np
 
 from . import _core
 from ._validate import as_float_array, choice, finite, vector
-from .models import Ballbot, Model, Quadrotor
+from .models import Ballbot, Model, Quadrotor, built_in
 
 Bounds = tuple[np.ndarray, np.ndarray]
 
@@ -67,8 +67,8 @@ class Problem:
     `x_goal` with duration `T` in `t_bounds`, outside circular obstacles `(cx, cy, rho)` on
     the model's planar position (kept out to `rho + clearance`), within optional bounds.
 
-    `clearance` defaults to the robot's footprint (the ballbot's ball radius; the
-    quadrotor's 0.25 m safety margin). `terminal` is "constraint" (goal as constraint rows)
+    `clearance` defaults to the model's (`model.facts.clearance`: the ballbot's ball radius,
+    the quadrotor's 0.25 m safety margin, 0 for a user model). `terminal` is "constraint" (goal as constraint rows)
     or "bounds" (goal as fixed variable bounds). `t_init` is the duration of the zero and
     linear initial guesses (default: the middle of `t_bounds`).
     """
@@ -90,7 +90,10 @@ class Problem:
         name: str = "custom",
     ) -> None:
         if not isinstance(model, Model):
-            raise TypeError("model: expected a rusttraj model (rt.Ballbot() or rt.Quadrotor())")
+            raise TypeError(
+                "model: expected a rusttraj model (rt.Ballbot(), rt.Quadrotor() or "
+                "rt.Model.from_casadi(...))"
+            )
         nx, nu = model.nx, model.nu
         self.model = model
         self.name = name
@@ -111,7 +114,7 @@ class Problem:
         for label, x in (("x_init", self.x_init), ("x_goal", self.x_goal)):
             _check_within(label, x, self.state_bounds, model.state_names)
         if clearance is None:
-            clearance = model.params["r_b"] if isinstance(model, Ballbot) else 0.25
+            clearance = model.facts.clearance
         if not np.isfinite(clearance) or clearance < 0:
             raise ValueError(f"clearance: expected a finite value >= 0, got {clearance}")
         self.clearance = float(clearance)
@@ -176,9 +179,8 @@ class Problem:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Problem:
         """Inverse of `to_dict`."""
-        model_cls = {"ballbot": Ballbot, "quadrotor": Quadrotor}[d["model"]]
         return cls(
-            model_cls(params=d["params"]),
+            built_in(d["model"], d["params"]),
             d["x_init"],
             d["x_goal"],
             d["Q"],

@@ -21,12 +21,12 @@ from typing import Any
 import numpy as np
 
 from ._validate import as_float_array
-from .models import Ballbot, Model, Quadrotor
+from .models import Ballbot, Model
 from .tvlqr import Controller, Piecewise, PlanTable, integrate_segments, plan_goal_input, tvlqr
 
-# Indices of (roll, pitch): Euler-angle models are singular at pitch = +-pi/2; a simulation
-# whose roll or pitch passes FALL_ANGLE has fallen over (ballbot) or flipped (quadrotor).
-TILT_INDICES: dict[str, tuple[int, int]] = {"ballbot": (0, 2), "quadrotor": (3, 4)}
+# Euler-angle models are singular at pitch = +-pi/2; a simulation in which one of the
+# model's tilt states (its facts' `tilt_states`: roll and pitch) passes FALL_ANGLE has
+# fallen over (ballbot) or flipped (quadrotor).
 FALL_ANGLE = 1.4
 
 
@@ -101,12 +101,14 @@ def position(model: Model, x: np.ndarray) -> np.ndarray:
     """Positions `(K, 2)` (planar; `(K, 3)` xyz for the quadrotor) of states `(K, nx)`; NaN
     for a model without a planar position."""
     x = np.atleast_2d(np.asarray(x, dtype=np.float64))
-    if isinstance(model, Quadrotor):
-        return x[:, :3].copy()
-    out = np.full((x.shape[0], 2), np.nan)
+    height = model.facts.height
+    out = np.full((x.shape[0], 2 if height is None else 3), np.nan)
     good = np.all(np.isfinite(x), axis=1)
     if model.has_position and np.any(good):
-        out[good] = model.position(x[good])
+        out[good, :2] = model.position(x[good])
+    if height is not None:
+        index, scale = height
+        out[:, 2] = scale * x[:, index]
     return out
 
 
@@ -207,7 +209,7 @@ def simulate(
     use_noise = closed and noise_tab is not None
 
     core = plant._core
-    tilt = TILT_INDICES.get(plan_model.name)
+    tilt = list(plan_model.facts.tilt_states)
     bounds = getattr(sol.problem, "input_bounds", None) if saturate else None
     u_lo, u_hi = (None, None) if bounds is None else bounds
 
@@ -232,7 +234,7 @@ def simulate(
         return rhs
 
     def check(t: float, x: np.ndarray) -> bool:
-        if tilt is not None and max(abs(x[tilt[0]]), abs(x[tilt[1]])) > FALL_ANGLE:
+        if tilt and np.max(np.abs(x[tilt])) > FALL_ANGLE:
             return False
         xs = v_hold[:nx] if t > T else track(t)[:nx]
         return bool(np.max(np.abs(x - xs)) <= max_deviation)

@@ -28,19 +28,10 @@ import numpy as np
 from numpy.polynomial import chebyshev
 
 from ._validate import as_float_array
-from .models import Model, Quadrotor
+from .models import Model
 
 # Chebyshev-Gauss points per plan interval (polynomial degree CHEB_POINTS - 1).
 CHEB_POINTS = 8
-
-# Default TVLQR weights per model (diagonals). Ballbot: Bryson's rule as in the planning
-# cost (docs/ballbot.md 6.3: ~0.3 rad for torso angles, ~1 rad/s for their rates, ~3 rad/s of ball
-# rate, 1 N m per wheel) plus weight 1 on the ball angles (1 rad = r_b = 12.5 cm of position,
-# which the planning cost leaves free but a tracker must not). Quadrotor: docs/quadrotor.md 7.
-DEFAULT_WEIGHTS: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
-    "ballbot": ((10, 1, 10, 1, 10, 1, 1, 0.1, 1, 0.1), (1, 1, 1)),
-    "quadrotor": ((10, 10, 10, 1, 1, 1, 1, 1, 1, 0.1, 0.1, 0.1), (1, 1, 1, 1)),
-}
 
 
 @functools.lru_cache(maxsize=8)
@@ -426,10 +417,11 @@ class Controller:
 
 
 def default_weights(model: Model) -> tuple[np.ndarray, np.ndarray]:
-    """The default TVLQR `(Q, R)` matrices of a model (see `DEFAULT_WEIGHTS`; identity for
-    other models)."""
-    q, r = DEFAULT_WEIGHTS.get(model.name, ((1.0,) * model.nx, (1.0,) * model.nu))
-    return np.diag(np.asarray(q, dtype=np.float64)), np.diag(np.asarray(r, dtype=np.float64))
+    """The default TVLQR `(Q, R)` matrices of a model: the diagonals its facts give (the
+    built-in models' are documented in docs/ballbot.md and docs/quadrotor.md; identity for
+    a user model that gives none)."""
+    facts = model.facts
+    return np.diag(np.asarray(facts.lqr_q)), np.diag(np.asarray(facts.lqr_r))
 
 
 def _matrix(value: Any, name: str, n: int) -> np.ndarray:
@@ -473,20 +465,16 @@ def goal_input(model: Model, x_goal: Any, u_guess: Any) -> np.ndarray:
 
 
 def plan_goal_input(sol: Any) -> np.ndarray:
-    """`goal_input` at the plan's goal, from the hover thrust for the quadrotor and from the
-    plan's final input otherwise."""
+    """`goal_input` at the plan's goal, starting from the model's rest input (zero for the
+    ballbot, the hover thrust for the quadrotor)."""
     model = sol.problem.model
-    if isinstance(model, Quadrotor):
-        guess = np.full(model.nu, model.hover_thrust)
-    else:
-        guess = np.asarray(sol.interpolate(np.array([sol.T]))[1][0], dtype=np.float64)
-    return goal_input(model, sol.problem.x_goal, guess)
+    return goal_input(model, sol.problem.x_goal, np.asarray(model.facts.rest_input))
 
 
 def terminal_weight(sol: Any, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, str, np.ndarray]:
     """`S(T)`: the infinite-horizon LQR Riccati solution at `(x_goal, u_goal)`, `u_goal` the
-    goal's equilibrium input (`goal_input`, from the hover thrust for the quadrotor and from
-    the plan's final input otherwise); `Q` if the CARE fails. Returns the matrix, its source
+    goal's equilibrium input (`goal_input`, from the model's rest input); `Q` if the CARE
+    fails. Returns the matrix, its source
     ("care" or "Q") and `u_goal`."""
     model = sol.problem.model
     x_goal = np.asarray(sol.problem.x_goal, dtype=np.float64)

@@ -4,8 +4,10 @@
 
 use pyo3::prelude::*;
 
+mod facts;
 mod model;
 mod nlp;
+mod registry;
 mod sqp;
 mod tape;
 
@@ -15,6 +17,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<model::Model>()?;
     m.add_class::<nlp::PyTranscription>()?;
     m.add_class::<tape::PyTape>()?;
+    m.add_class::<facts::PyModelFacts>()?;
     m.add_function(wrap_pyfunction!(nlp::task_fields, m)?)?;
     m.add_function(wrap_pyfunction!(sqp::solve_sqp, m)?)?;
     m.add_function(wrap_pyfunction!(sqp::check_sqp_options, m)?)?;
@@ -30,7 +33,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         "QUADROTOR_TASKS",
         rusttraj_transcription::tasks::QUADROTOR_TASKS.to_vec(),
     )?;
-    m.add("MODEL_NAMES", model::MODEL_NAMES.to_vec())?;
+    let names: Vec<&str> = registry::BUILT_IN.iter().map(|b| b.name).collect();
+    m.add("MODEL_NAMES", names)?;
     m.add("TAPE_OPS", rusttraj_dynamics::tape::OP_NAMES.to_vec())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

@@ -1,50 +1,38 @@
 //! `_core.Model`: a robot model by name, with batched `f`, Jacobians and Hessians.
 
+use crate::facts::PyModelFacts;
+use crate::registry;
 use crate::tape::PyTape;
 use numpy::ndarray::{Array, Dimension, ShapeBuilder};
 use numpy::{IntoPyArray, PyArray2, PyArray3, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyMemoryError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use rusttraj_dynamics::{Ballbot, Dynamics, ModelInfo, Quadrotor, TapeModel};
+use rusttraj_dynamics::{Ballbot, Dynamics, ModelInfo, TapeModel};
 use std::collections::HashMap;
 use std::sync::Arc;
 
-/// The model names `_core.Model` accepts.
-pub const MODEL_NAMES: &[&str] = &["ballbot", "quadrotor"];
-
-/// Builds a model by name with parameter overrides.
+/// Builds a built-in model by name with parameter overrides.
 fn build_model(name: &str, params: &HashMap<String, f64>) -> PyResult<Model> {
+    let entry = registry::find(name)?;
     let overrides: Vec<(&str, f64)> = params.iter().map(|(k, v)| (k.as_str(), *v)).collect();
-    let err = |e: rusttraj_dynamics::ParamError| PyValueError::new_err(e.to_string());
-    match name {
-        "ballbot" => {
-            let b = Ballbot::with_overrides(&overrides).map_err(err)?;
-            Ok(Model {
-                inner: Arc::new(b.clone()),
-                ballbot: Some(b),
-                user: false,
-            })
-        }
-        "quadrotor" => Ok(Model {
-            inner: Arc::new(Quadrotor::with_overrides(&overrides).map_err(err)?),
-            ballbot: None,
-            user: false,
-        }),
-        other => Err(PyValueError::new_err(format!(
-            "model: unknown model '{other}'; allowed: {}",
-            MODEL_NAMES.join(", ")
-        ))),
-    }
+    let (inner, ballbot) =
+        (entry.build)(&overrides).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok(Model {
+        inner,
+        ballbot,
+        built_in: Some(entry),
+    })
 }
 
-/// A robot model (Rust). Python wraps it in `rusttraj.Ballbot` / `rusttraj.Quadrotor`.
+/// A robot model (Rust): a built-in one by name, or a user model from tapes. Python wraps
+/// it in `rusttraj.Ballbot`, `rusttraj.Quadrotor` or a user model.
 #[pyclass(module = "rusttraj._core", frozen)]
 pub struct Model {
     pub(crate) inner: Arc<dyn Dynamics>,
     /// The concrete ballbot, for its mechanics helpers (mass matrix, energy, ...).
     ballbot: Option<Ballbot>,
-    /// Whether this is a user model (tapes) rather than a built-in one.
-    user: bool,
+    /// The registry entry of a built-in model (`None` for a user model).
+    pub(crate) built_in: Option<&'static registry::BuiltIn>,
 }
 
 /// Checks a `(K, n)` batch and returns `K`.
@@ -123,7 +111,7 @@ impl Model {
     /// Pickle and copy support: a built-in model is rebuilt from its name and all its
     /// parameters (a user model pickles through its Python wrapper, which keeps the tapes).
     fn __getnewargs__(&self) -> PyResult<(String, HashMap<String, f64>)> {
-        if self.user {
+        if self.built_in.is_none() {
             return Err(PyTypeError::new_err(
                 "pickle: a user model's core pickles through rusttraj's UserModel, not alone",
             ));
@@ -142,13 +130,14 @@ impl Model {
     /// and `hessian (x, u, lam, p) -> d2(lam . f)/dz2` (see `rusttraj_dynamics::TapeModel`).
     #[staticmethod]
     #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (name, state_names, input_names, parameters, planar_position, f, jacobian, hessian))]
+    #[pyo3(signature = (name, state_names, input_names, parameters, planar_position, facts, f, jacobian, hessian))]
     fn from_tapes(
         name: String,
         state_names: Vec<String>,
         input_names: Vec<String>,
         parameters: Vec<(String, f64)>,
         planar_position: Option<[(usize, f64); 2]>,
+        facts: &PyModelFacts,
         f: &PyTape,
         jacobian: &PyTape,
         hessian: &PyTape,
@@ -159,6 +148,7 @@ impl Model {
             input_names,
             parameters,
             planar_position,
+            facts: facts.inner.clone(),
         };
         let model = TapeModel::new(
             info,
@@ -170,8 +160,16 @@ impl Model {
         Ok(Model {
             inner: Arc::new(model),
             ballbot: None,
-            user: true,
+            built_in: None,
         })
+    }
+
+    /// Units, default TVLQR weights, rest input and angle states.
+    #[getter]
+    fn facts(&self) -> PyModelFacts {
+        PyModelFacts {
+            inner: self.inner.facts(),
+        }
     }
 
     /// The model's name.

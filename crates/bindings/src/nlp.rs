@@ -5,10 +5,7 @@ use crate::model::Model;
 use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadwriteArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use rusttraj_dynamics::{Ballbot, Quadrotor};
-use rusttraj_transcription::{
-    tasks, Guess, Nlp, Obstacle, Problem, Scheme, Terminal, Transcription,
-};
+use rusttraj_transcription::{Guess, Nlp, Obstacle, Problem, Scheme, Terminal, Transcription};
 use std::sync::Arc;
 
 fn value_error(e: impl ToString) -> PyErr {
@@ -65,15 +62,14 @@ pub fn task_fields(
     &'static str,
     f64,
 )> {
+    let entry = model.built_in.ok_or_else(|| {
+        PyValueError::new_err(format!(
+            "task: the user model '{}' has no preset tasks; build an rt.Problem",
+            model.inner.name()
+        ))
+    })?;
     let params: Vec<(&str, f64)> = model.inner.parameters();
-    let p = match model.inner.name() {
-        "ballbot" => tasks::ballbot(Ballbot::with_overrides(&params).map_err(value_error)?, name),
-        _ => tasks::quadrotor(
-            Quadrotor::with_overrides(&params).map_err(value_error)?,
-            name,
-        ),
-    }
-    .map_err(value_error)?;
+    let p = (entry.task)(&params, name).map_err(value_error)?;
     Ok((
         p.x_init,
         p.x_goal,

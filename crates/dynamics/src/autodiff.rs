@@ -192,6 +192,9 @@ macro_rules! impl_dynamics_by_autodiff {
             fn planar_position(&self) -> Option<[(usize, f64); 2]> {
                 Some(self.position_map())
             }
+            fn facts(&self) -> $crate::ModelFacts {
+                self.model_facts()
+            }
             fn parameters(&self) -> Vec<(&str, f64)> {
                 use $crate::Parameters;
                 self.params.to_list()

@@ -4,6 +4,7 @@
 // Small fixed-size matrix algebra reads best with explicit indices.
 #![allow(clippy::needless_range_loop)]
 
+use crate::facts::{owned, ModelFacts};
 use crate::params::{define_parameters, ParamError, Parameters};
 use num_dual::DualNum;
 
@@ -129,6 +130,26 @@ impl Ballbot {
 
     fn position_map(&self) -> [(usize, f64); 2] {
         [(6, self.params.r_b), (8, self.params.r_b)]
+    }
+
+    /// Units; TVLQR weights by Bryson's rule as in the planning cost (docs/ballbot.md 6.3:
+    /// about 0.3 rad for the torso angles, 1 rad/s for their rates, 3 rad/s of ball rolling
+    /// rate), plus weight 1 on the ball angles, which a tracker must hold; rest at zero
+    /// torque; the torso's Euler angles; the ball's footprint as clearance.
+    fn model_facts(&self) -> ModelFacts {
+        let (a, r) = ("rad", "rad/s");
+        ModelFacts {
+            state_units: owned(&[a, r, a, r, a, r, a, r, a, r]),
+            input_units: owned(&["N m"; 3]),
+            lqr_q: vec![10.0, 1.0, 10.0, 1.0, 10.0, 1.0, 1.0, 0.1, 1.0, 0.1],
+            lqr_r: vec![1.0; 3],
+            rest_input: vec![0.0; 3],
+            wrapped_states: vec![0, 2, 4],
+            tilt_states: vec![0, 2],
+            heading_state: Some(4),
+            height: None,
+            clearance: self.params.r_b,
+        }
     }
 
     fn terms<D: DualNum<f64> + Copy>(&self, eta: [D; 3], deta: [D; 3]) -> Terms<D> {

@@ -13,12 +13,14 @@
 
 pub mod autodiff;
 mod ballbot;
+mod facts;
 mod params;
 mod quadrotor;
 pub mod tape;
 mod tape_model;
 
 pub use ballbot::{Ballbot, BallbotParams};
+pub use facts::ModelFacts;
 pub use params::{ParamError, Parameters};
 pub use quadrotor::{Quadrotor, QuadrotorParams};
 pub use tape::{Tape, TapeError};
@@ -89,4 +91,8 @@ pub trait Dynamics: Send + Sync + std::fmt::Debug {
     fn planar_position(&self) -> Option<[(usize, f64); 2]>;
     /// The physical parameters, by name, with their current values.
     fn parameters(&self) -> Vec<(&str, f64)>;
+    /// Units, default tracking weights, rest input and angle states (see [`ModelFacts`]).
+    fn facts(&self) -> ModelFacts {
+        ModelFacts::plain(self.nx(), self.nu())
+    }
 }

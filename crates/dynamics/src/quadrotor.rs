@@ -1,5 +1,6 @@
 //! The 3D quadrotor of docs/quadrotor.md: 12 states, 4 rotor thrusts, "+" layout.
 
+use crate::facts::{owned, ModelFacts};
 use crate::params::{define_parameters, ParamError, Parameters};
 use num_dual::DualNum;
 
@@ -59,6 +60,26 @@ impl Quadrotor {
 
     fn position_map(&self) -> [(usize, f64); 2] {
         [(0, 1.0), (1, 1.0)]
+    }
+
+    /// Units; TVLQR weights of docs/quadrotor.md 7; rest at hover thrust; the Euler angles;
+    /// the task's 0.25 m safety margin as clearance.
+    fn model_facts(&self) -> ModelFacts {
+        let (m, a, v, w) = ("m", "rad", "m/s", "rad/s");
+        ModelFacts {
+            state_units: owned(&[m, m, m, a, a, a, v, v, v, w, w, w]),
+            input_units: owned(&["N"; 4]),
+            lqr_q: vec![
+                10.0, 10.0, 10.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.1, 0.1, 0.1,
+            ],
+            lqr_r: vec![1.0; 4],
+            rest_input: vec![self.hover_thrust(); 4],
+            wrapped_states: vec![3, 4, 5],
+            tilt_states: vec![3, 4],
+            heading_state: Some(5),
+            height: Some((2, 1.0)),
+            clearance: 0.25,
+        }
     }
 
     /// The state derivative, generic over the scalar type, evaluated in the order of

@@ -2,6 +2,7 @@
 //! `f`, `f` with its sparse Jacobian, and the sparse Hessian of `lam . f`, each a
 //! [`Tape`], evaluated in Rust. The structural patterns are the entries the tapes write.
 
+use crate::facts::ModelFacts;
 use crate::params::ParamError;
 use crate::tape::{Strided, Tape, TapeError};
 use crate::Dynamics;
@@ -19,6 +20,8 @@ pub struct ModelInfo {
     pub parameters: Vec<(String, f64)>,
     /// The planar position map, if the model has one.
     pub planar_position: Option<[(usize, f64); 2]>,
+    /// Units, default tracking weights, rest input and angle states.
+    pub facts: ModelFacts,
 }
 
 /// A model whose `f` and derivatives are tapes:
@@ -85,6 +88,7 @@ impl TapeModel {
                 )));
             }
         }
+        info.facts.validate(nx, nu).map_err(TapeError)?;
         let hess_pattern = hessian.written(0);
         if let Some(e) =
             (0..nz * nz).find(|&e| hess_pattern[e] != hess_pattern[(e % nz) * nz + e / nz])
@@ -246,6 +250,9 @@ impl Dynamics for TapeModel {
     fn planar_position(&self) -> Option<[(usize, f64); 2]> {
         self.info.planar_position
     }
+    fn facts(&self) -> ModelFacts {
+        self.info.facts.clone()
+    }
     fn parameters(&self) -> Vec<(&str, f64)> {
         self.info
             .parameters
@@ -258,6 +265,7 @@ impl Dynamics for TapeModel {
 #[cfg(test)]
 mod tests {
     use super::{ModelInfo, TapeModel};
+    use crate::facts::ModelFacts;
     use crate::tape::{Tape, OP_NAMES};
     use crate::Dynamics;
 
@@ -273,6 +281,7 @@ mod tests {
             input_names: vec!["u".into()],
             parameters: vec![("k".into(), 2.0)],
             planar_position: None,
+            facts: ModelFacts::plain(1, 1),
         };
         let load = vec![
             [op("input"), 0, 0, 0],

@@ -7,8 +7,6 @@ import numpy as np
 
 from ..solution import Solution
 
-YAW_STATE = {"ballbot": "phi_y", "quadrotor": "yaw"}
-
 
 def passes(sol: Solution) -> str | None:
     """One letter per obstacle: "R" if the robot passes on the obstacle's right (obstacle
@@ -29,11 +27,10 @@ def passes(sol: Solution) -> str | None:
 
 def max_yaw(sol: Solution) -> float | None:
     """Largest |yaw| over the nodes [rad]."""
-    model = sol.problem.model
-    name = YAW_STATE.get(model.name)
-    if name is None:
+    heading = sol.problem.model.facts.heading_state
+    if heading is None:
         return None
-    return float(np.max(np.abs(sol.x[:, model.state_names.index(name)])))
+    return float(np.max(np.abs(sol.x[:, heading])))
 
 
 def active_bounds(sol: Solution, tol: float = 1e-4) -> int:

@@ -19,12 +19,13 @@ from ..tasks import ballbot as ballbot_task
 
 def casadi_ballbot(params: dict[str, float] | None = None) -> UserModel:
     """The ballbot of the spec written as CasADi expressions (`casadi_nlp`), as a user
-    model with the native model's names and planar position."""
+    model with the native model's names, planar position and facts."""
     from .casadi_nlp import ballbot_dynamics
 
     native = Ballbot(params=params)
     f = ballbot_dynamics(native.params)
     r_b = native.params["r_b"]
+    facts = native.facts
     return from_casadi(
         lambda x, u: f(x, u),
         nx=native.nx,
@@ -33,6 +34,14 @@ def casadi_ballbot(params: dict[str, float] | None = None) -> UserModel:
         state_names=native.state_names,
         input_names=native.input_names,
         planar_position=((6, r_b), (8, r_b)),
+        state_units=facts.state_units,
+        input_units=facts.input_units,
+        lqr_weights=(facts.lqr_q, facts.lqr_r),
+        rest_input=facts.rest_input,
+        wrapped_states=facts.wrapped_states,
+        tilt_states=facts.tilt_states,
+        heading_state=facts.heading_state,
+        clearance=facts.clearance,
     )
 
 

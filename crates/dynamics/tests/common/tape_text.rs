@@ -41,6 +41,7 @@ pub fn ballbot_tapes() -> TapeModel {
         input_names: owned(native.input_names()),
         parameters: vec![],
         planar_position: native.planar_position(),
+        facts: native.facts(),
     };
     let tape = |name: &str| read_tape(&dir.join(format!("ballbot_{name}.tape")));
     TapeModel::new(info, tape("f"), tape("jacobian"), tape("hessian")).unwrap()
