@@ -124,19 +124,15 @@ class Problem:
         if not np.isfinite(t_init) or t_init <= 0:
             raise ValueError(f"t_init: expected a finite positive duration, got {t_init}")
         self.t_init = float(t_init)
+        self._core = self._rust_problem()
 
-    def transcribe(self, scheme: str, nodes: int) -> _core.Transcription:
-        """The NLP of this problem under `scheme` on `nodes` nodes (built in Rust)."""
-        choice(scheme, "scheme", _core.SCHEME_NAMES)
-        if isinstance(nodes, bool) or not isinstance(nodes, (int, np.integer)) or nodes < 2:
-            raise ValueError(f"nodes: expected an integer >= 2, got {nodes!r}")
-        if nodes >= 2**64:
-            raise ValueError(f"nodes: {nodes} nodes exceed any addressable size; use fewer nodes")
+    def _rust_problem(self) -> _core.Problem:
+        """The problem built and validated once in Rust; every transcription starts from it."""
         bounds = [
             None if b is None else (b[0].tolist(), b[1].tolist())
             for b in (self.state_bounds, self.input_bounds)
         ]
-        return _core.Transcription(
+        return _core.Problem(
             self.model._core,
             self.x_init.tolist(),
             self.x_goal.tolist(),
@@ -149,9 +145,25 @@ class Problem:
             bounds[1],
             self.terminal,
             self.t_init,
-            scheme,
-            int(nodes),
         )
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        del state["_core"]  # rebuilt from the fields on unpickling
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._core = self._rust_problem()
+
+    def transcribe(self, scheme: str, nodes: int) -> _core.Transcription:
+        """The NLP of this problem under `scheme` on `nodes` nodes (built in Rust)."""
+        choice(scheme, "scheme", _core.SCHEME_NAMES)
+        if isinstance(nodes, bool) or not isinstance(nodes, (int, np.integer)) or nodes < 2:
+            raise ValueError(f"nodes: expected an integer >= 2, got {nodes!r}")
+        if nodes >= 2**64:
+            raise ValueError(f"nodes: {nodes} nodes exceed any addressable size; use fewer nodes")
+        return self._core.transcribe(scheme, int(nodes))
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-friendly description that `Problem.from_dict` rebuilds exactly."""
@@ -200,22 +212,20 @@ class Problem:
 
 
 def _task(model: Model, name: str, label: str) -> Problem:
-    (x_init, x_goal, q, r, t_bounds, obstacles, clearance, sb, ib, terminal, t_init) = (
-        _core.task_fields(model._core, name)
-    )
+    core = _core.Problem.task(model._core, name)
     return Problem(
         model,
-        x_init,
-        x_goal,
-        q,
-        r,
-        t_bounds=t_bounds,
-        obstacles=obstacles,
-        state_bounds=sb,
-        input_bounds=ib,
-        clearance=clearance,
-        terminal=terminal,
-        t_init=t_init,
+        core.x_init,
+        core.x_goal,
+        core.q,
+        core.r,
+        t_bounds=core.t_bounds,
+        obstacles=core.obstacles,
+        state_bounds=core.state_bounds,
+        input_bounds=core.input_bounds,
+        clearance=core.clearance,
+        terminal=core.terminal,
+        t_init=core.t_init,
         name=label,
     )
 

@@ -7,6 +7,7 @@ use pyo3::prelude::*;
 mod facts;
 mod model;
 mod nlp;
+mod problem;
 mod registry;
 mod sqp;
 mod tape;
@@ -18,7 +19,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<nlp::PyTranscription>()?;
     m.add_class::<tape::PyTape>()?;
     m.add_class::<facts::PyModelFacts>()?;
-    m.add_function(wrap_pyfunction!(nlp::task_fields, m)?)?;
+    m.add_class::<problem::PyProblem>()?;
     m.add_function(wrap_pyfunction!(sqp::solve_sqp, m)?)?;
     m.add_function(wrap_pyfunction!(sqp::check_sqp_options, m)?)?;
     m.add(

@@ -1,19 +1,14 @@
 //! `_core.Transcription`: a transcribed problem, evaluated from Python into caller-owned
 //! numpy buffers (one Rust call per solver callback, no Python loop over nodes).
 
-use crate::model::Model;
 use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadwriteArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use rusttraj_transcription::{Guess, Nlp, Obstacle, Problem, Scheme, Terminal, Transcription};
-use std::sync::Arc;
+use rusttraj_transcription::{Guess, Nlp, Transcription};
 
 fn value_error(e: impl ToString) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
-
-/// Bounds given as `(lower, upper)` lists.
-type BoundsArg = Option<(Vec<f64>, Vec<f64>)>;
 
 /// A transcribed NLP (Rust).
 #[pyclass(name = "Transcription", module = "rusttraj._core")]
@@ -41,112 +36,8 @@ fn writable<'py>(out: &Bound<'py, PyArray1<f64>>) -> PyResult<PyReadwriteArray1<
     })
 }
 
-/// The fields of a named task, as Python values:
-/// `(x_init, x_goal, q, r, t_bounds, obstacles, clearance, state_bounds, input_bounds,
-/// terminal, t_init)`.
-#[allow(clippy::type_complexity)]
-#[pyfunction]
-pub fn task_fields(
-    model: &Model,
-    name: &str,
-) -> PyResult<(
-    Vec<f64>,
-    Vec<f64>,
-    Vec<f64>,
-    Vec<f64>,
-    (f64, f64),
-    Vec<(f64, f64, f64)>,
-    f64,
-    BoundsArg,
-    BoundsArg,
-    &'static str,
-    f64,
-)> {
-    let entry = model.built_in.ok_or_else(|| {
-        PyValueError::new_err(format!(
-            "task: the user model '{}' has no preset tasks; build an rt.Problem",
-            model.inner.name()
-        ))
-    })?;
-    let params: Vec<(&str, f64)> = model.inner.parameters();
-    let p = (entry.task)(&params, name).map_err(value_error)?;
-    Ok((
-        p.x_init,
-        p.x_goal,
-        p.q_diag,
-        p.r_diag,
-        p.t_bounds,
-        p.obstacles
-            .iter()
-            .map(|o| (o.center[0], o.center[1], o.radius))
-            .collect(),
-        p.clearance,
-        p.state_bounds,
-        p.input_bounds,
-        match p.terminal {
-            Terminal::Constraint => "constraint",
-            Terminal::Bounds => "bounds",
-        },
-        p.t_init,
-    ))
-}
-
 #[pymethods]
 impl PyTranscription {
-    #[new]
-    #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (model, x_init, x_goal, q, r, t_bounds, obstacles, clearance, state_bounds, input_bounds, terminal, t_init, scheme, nodes))]
-    fn new(
-        model: &Model,
-        x_init: Vec<f64>,
-        x_goal: Vec<f64>,
-        q: Vec<f64>,
-        r: Vec<f64>,
-        t_bounds: (f64, f64),
-        obstacles: Vec<(f64, f64, f64)>,
-        clearance: f64,
-        state_bounds: BoundsArg,
-        input_bounds: BoundsArg,
-        terminal: &str,
-        t_init: f64,
-        scheme: &str,
-        nodes: usize,
-    ) -> PyResult<Self> {
-        let terminal = match terminal {
-            "constraint" => Terminal::Constraint,
-            "bounds" => Terminal::Bounds,
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "terminal: unknown value '{other}'; allowed: constraint, bounds"
-                )))
-            }
-        };
-        let problem = Problem {
-            model: Arc::clone(&model.inner),
-            x_init,
-            x_goal,
-            q_diag: q,
-            r_diag: r,
-            t_bounds,
-            obstacles: obstacles
-                .into_iter()
-                .map(|(cx, cy, rho)| Obstacle {
-                    center: [cx, cy],
-                    radius: rho,
-                })
-                .collect(),
-            clearance,
-            state_bounds,
-            input_bounds,
-            terminal,
-            t_init,
-        };
-        let scheme = Scheme::parse(scheme).map_err(value_error)?;
-        Ok(PyTranscription {
-            inner: Transcription::new(problem, scheme, nodes).map_err(value_error)?,
-        })
-    }
-
     /// Number of variables.
     #[getter]
     fn n(&self) -> usize {
