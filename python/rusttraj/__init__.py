@@ -10,6 +10,7 @@ from . import plot, tasks
 from ._core import __version__
 from .models import Ballbot, Model, Quadrotor
 from .problem import Problem
+from .replan import Replanner, ReplanStep
 from .simulate import Accuracy, Simulation, accuracy, hardware_experiment, simulate
 from .solution import Solution
 from .solve import solve
@@ -22,6 +23,8 @@ __all__ = [
     "Model",
     "Problem",
     "Quadrotor",
+    "ReplanStep",
+    "Replanner",
     "Simulation",
     "Solution",
     "__version__",

@@ -216,12 +216,38 @@ def _ctrl_c_stops(cb: _Callbacks) -> Iterator[None]:
         signal.signal(signal.SIGINT, previous)
 
 
+def warm_start_options(tol: float) -> dict[str, Any]:
+    """IPOPT options of a primal-dual warm start: start from the given multipliers, with a
+    barrier parameter near the one a solve to `tol` ends with (`tol / 100`; a near-optimal
+    point needs little centring) and small pushes of the point, the slacks and the bound
+    multipliers away from their bounds (1e-5, where the defaults 1e-2 and 1e-3 would move
+    an active obstacle or input constraint well off its optimum)."""
+    push = 1e-5
+    return {
+        "warm_start_init_point": "yes",
+        "mu_init": 1e-2 * tol,
+        "warm_start_bound_push": push,
+        "warm_start_bound_frac": push,
+        "warm_start_slack_bound_push": push,
+        "warm_start_slack_bound_frac": push,
+        "warm_start_mult_bound_push": push,
+    }
+
+
 def solve_ipopt(
-    tr: Any, y0: np.ndarray, tol: float, max_iter: int, options: dict[str, Any]
+    tr: Any,
+    y0: np.ndarray,
+    tol: float,
+    max_iter: int,
+    options: dict[str, Any],
+    duals: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> dict[str, Any]:
-    """Runs IPOPT (exact Hessian, MUMPS) from `y0`. Returns a dict of results; never raises
-    for a solver failure (Ctrl-C gives status "interrupted"). Raises ValueError for an
-    option IPOPT rejects."""
+    """Runs IPOPT (exact Hessian, MUMPS) from `y0`. `duals = (lagrange, zl, zu)` (the
+    constraint multipliers and the lower and upper bound multipliers of an earlier solve of
+    the same NLP structure) make it a primal-dual warm start with `warm_start_options`
+    (which `options` may override). Returns a dict of results; never raises for a solver
+    failure (Ctrl-C gives status "interrupted"). Raises ValueError for an option IPOPT
+    rejects."""
     cb = _Callbacks(tr)
     y_lo, y_hi = tr.variable_bounds()
     g_lo, g_hi = tr.constraint_bounds()
@@ -236,11 +262,18 @@ def solve_ipopt(
         "print_level": 0,
         "sb": "yes",
     }
+    if duals is not None:
+        settings.update(warm_start_options(tol))
     settings.update(options)
     _set_options(nlp, settings)
+    start = np.asarray(y0, dtype=np.float64).copy()
     t0 = time.perf_counter()
     with _ctrl_c_stops(cb):
-        y, info = nlp.solve(np.asarray(y0, dtype=np.float64).copy())
+        if duals is None:
+            y, info = nlp.solve(start)
+        else:
+            lam, zl, zu = (np.asarray(d, dtype=np.float64).copy() for d in duals)
+            y, info = nlp.solve(start, lagrange=lam, zl=zl, zu=zu)
     wall = time.perf_counter() - t0
     status = int(info["status"])
     if status == -12:
@@ -259,4 +292,5 @@ def solve_ipopt(
         "solve_time": wall,
         "timings": timings,
         "multipliers": np.asarray(info["mult_g"]),
+        "bound_multipliers": (np.asarray(info["mult_x_L"]), np.asarray(info["mult_x_U"])),
     }

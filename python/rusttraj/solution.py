@@ -16,7 +16,13 @@ from .problem import Problem
 class Solution:
     """A solved (or failed) transcription. `y` is the full decision vector
     `(x_0, u_0, ..., x_{N-1}, u_{N-1}, dT)`; everything else derives from it and the
-    problem. Solver failures are Solutions with `success = False`, never exceptions."""
+    problem. Solver failures are Solutions with `success = False`, never exceptions.
+
+    `multipliers` are the constraint multipliers and `bound_multipliers` the (lower, upper)
+    variable-bound multipliers, in the solver's own sign convention. `warm_start` says how
+    `init` was used: "primal_dual" (point and multipliers), "primal" (point only; then
+    `warm_start_note` says why the multipliers were not used, or that the point was
+    re-gridded) or "none" (a "zero" or "linear" guess)."""
 
     problem: Problem
     scheme: str
@@ -33,6 +39,9 @@ class Solution:
     multipliers: np.ndarray | None = None
     init: str = "linear"
     stats: dict[str, Any] = field(default_factory=dict)
+    bound_multipliers: tuple[np.ndarray, np.ndarray] | None = None
+    warm_start: str = "none"
+    warm_start_note: str = ""
 
     def __post_init__(self) -> None:
         self.y = np.asarray(self.y, dtype=np.float64)
@@ -151,10 +160,20 @@ class Solution:
                 xs = h00 * xa + h10 * h * fa + h01 * xb + h11 * h * fb
         return xs, us
 
+    def regrid(self, scheme: str, nodes: int) -> np.ndarray:
+        """This trajectory as a decision vector for `scheme` on `nodes` nodes: states and
+        inputs from this solution's own interpolant (`interpolate`) at the new nodes over the
+        same duration `T`, and `dT = T / (nodes - 1)`."""
+        if isinstance(nodes, bool) or not isinstance(nodes, (int, np.integer)) or nodes < 2:
+            raise ValueError(f"nodes: expected an integer >= 2, got {nodes!r}")
+        xs, us = self.interpolate(np.linspace(0.0, self.T, int(nodes)))
+        return np.concatenate([np.hstack([xs, us]).ravel(), [self.T / (int(nodes) - 1)]])
+
     def summary(self) -> str:
         """A one-screen summary."""
         lines = [
-            f"{self.problem.name}: {self.scheme}, N = {self.nodes}, {self.solver}, init {self.init}",
+            f"{self.problem.name}: {self.scheme}, N = {self.nodes}, {self.solver}, init {self.init}"
+            + (f" (warm start {self.warm_start})" if self.warm_start != "none" else ""),
             f"  status        {self.status} ({'solved' if self.success else 'NOT solved'})",
             f"  iterations    {self.iterations}",
             f"  objective     {self.objective:.10g}",
@@ -189,6 +208,11 @@ class Solution:
             "solve_time": self.solve_time,
             "timings": dict(self.timings),
             "multipliers": None if self.multipliers is None else self.multipliers.tolist(),
+            "bound_multipliers": None
+            if self.bound_multipliers is None
+            else [z.tolist() for z in self.bound_multipliers],
+            "warm_start": self.warm_start,
+            "warm_start_note": self.warm_start_note,
             "stats": dict(self.stats),
         }
 
@@ -232,6 +256,7 @@ class Solution:
     def from_dict(cls, d: dict[str, Any]) -> Solution:
         """Inverse of `to_dict`."""
         mult = d.get("multipliers")
+        zb = d.get("bound_multipliers")
         return cls(
             problem=Problem.from_dict(d["problem"]),
             scheme=d["scheme"],
@@ -248,6 +273,11 @@ class Solution:
             multipliers=None if mult is None else np.asarray(mult, dtype=np.float64),
             init=d.get("init", "linear"),
             stats=dict(d.get("stats", {})),
+            bound_multipliers=None
+            if zb is None
+            else (np.asarray(zb[0], dtype=np.float64), np.asarray(zb[1], dtype=np.float64)),
+            warm_start=d.get("warm_start", "none"),
+            warm_start_note=d.get("warm_start_note", ""),
         )
 
     def __repr__(self) -> str:

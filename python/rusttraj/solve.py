@@ -29,8 +29,13 @@ def solve(
 ) -> Solution:
     """Transcribes `problem` with `scheme` on `nodes` nodes and solves it.
 
-    `init` is "zero", "linear" or a previous `Solution` of the same size (the paper's
-    incremental initialisation: its whole decision vector, dT included, primal only).
+    `init` is "zero", "linear" or a previous `Solution` of the same model (the paper's
+    incremental initialisation). With the same scheme and nodes its whole decision vector
+    (dT included) is the starting point; with another scheme or number of nodes it is
+    re-gridded through its own interpolant (`Solution.regrid`). IPOPT also starts from its
+    multipliers (a primal-dual warm start, see `ipopt.warm_start_options`) when the NLP's
+    structure matches: same model, scheme, nodes and constraint rows, solved by IPOPT.
+    Otherwise the start is primal only, and the result's `warm_start_note` says why.
     `max_iter` defaults to 3000 for IPOPT and 1000 major iterations for the SQP; `options`
     are passed to the solver (numbers are converted to the type IPOPT expects); `tol` and
     `max_iter` are set only by their arguments, and the same keys in `options` raise
@@ -39,6 +44,28 @@ def solve(
     """
     if not isinstance(problem, Problem):
         raise TypeError("problem: expected a rusttraj Problem (e.g. rt.tasks.ballbot('goto'))")
+    max_iter, options = checked_settings(solver, tol, max_iter, options)
+    t0 = time.perf_counter()
+    tr = problem.transcribe(scheme, nodes)
+    setup_time = time.perf_counter() - t0
+    duals: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    if isinstance(init, Solution):
+        y0, duals, note = _warm_start(problem, tr, init, solver)
+        init_name = "incremental"
+    else:
+        choice(init, "init", INITS + ("<a Solution>",))
+        y0 = np.asarray(tr.initial_guess(init))
+        init_name, note = init, ""
+    return solve_transcribed(
+        problem, tr, setup_time, solver, y0, duals, init_name, note, tol, max_iter, options
+    )
+
+
+def checked_settings(
+    solver: str, tol: float, max_iter: int | None, options: dict[str, Any] | None
+) -> tuple[int, dict[str, Any]]:
+    """`solve`'s checks of `solver`, `tol`, `max_iter` and `options`; returns the iteration
+    limit (the solver's default for None) and a copy of the options."""
     choice(solver, "solver", SOLVERS)
     if not (isinstance(tol, (int, float)) and np.isfinite(tol) and tol > 0):
         raise ValueError(f"tol: expected a finite positive number, got {tol!r}")
@@ -59,36 +86,45 @@ def solve(
                 f"options[{key!r}]: pass it as the {key} argument (solve(..., {key}=...)), "
                 "not in options"
             )
-    t0 = time.perf_counter()
-    tr = problem.transcribe(scheme, nodes)
-    setup_time = time.perf_counter() - t0
-    if isinstance(init, Solution):
-        y0 = np.asarray(init.y, dtype=np.float64)
-        if y0.shape != (tr.n,):
-            raise ValueError(
-                f"init: the previous solution has {y0.shape[0]} variables, this NLP needs "
-                f"{tr.n} (same model, scheme and nodes required)"
-            )
-        init_name = "incremental"
-    else:
-        choice(init, "init", INITS + ("<a Solution>",))
-        y0 = np.asarray(tr.initial_guess(init))
-        init_name = init
+    return int(max_iter), options
+
+
+def solve_transcribed(
+    problem: Problem,
+    tr: Any,
+    setup_time: float,
+    solver: str,
+    y0: np.ndarray,
+    duals: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+    init_name: str,
+    note: str,
+    tol: float,
+    max_iter: int,
+    options: dict[str, Any],
+) -> Solution:
+    """Solves the transcription `tr` of `problem` from `y0` (and, for IPOPT, the multipliers
+    `duals`). `init_name` is "zero" or "linear" for a generated guess, else it names the
+    warm start ("incremental", "replan"); the Solution records it and the warm-start `note`.
+    Arguments as checked by `checked_settings`."""
     if not np.all(np.isfinite(y0)):
         raise ValueError("init: the initial guess has NaN or infinite entries")
     if solver == "ipopt":
         from .ipopt import solve_ipopt
 
-        result = solve_ipopt(tr, y0, float(tol), int(max_iter), options)
+        result = solve_ipopt(tr, y0, float(tol), int(max_iter), options, duals)
     else:
         from .sqp import solve_sqp
 
         result = solve_sqp(tr, y0, float(tol), int(max_iter), options)
     y, objective = _within_bounds(tr, result["y"], result["objective"])
+    if init_name in INITS:
+        warm = "none"
+    else:
+        warm = "primal_dual" if duals is not None else "primal"
     sol = Solution(
         problem=problem,
-        scheme=scheme,
-        nodes=int(nodes),
+        scheme=tr.scheme,
+        nodes=int(tr.nodes),
         solver=solver,
         y=y,
         success=result["success"],
@@ -101,6 +137,9 @@ def solve(
         multipliers=result.get("multipliers"),
         init=init_name,
         stats=result.get("stats", {}),
+        bound_multipliers=result.get("bound_multipliers"),
+        warm_start=warm,
+        warm_start_note=note,
     )
     sol._tr = tr
     return sol
@@ -117,3 +156,45 @@ def _within_bounds(tr: Any, y: np.ndarray, objective: float) -> tuple[np.ndarray
     if np.array_equal(clipped, y, equal_nan=True):
         return y, objective
     return clipped, float(tr.objective(clipped))
+
+
+def structure(problem: Problem, tr: Any) -> tuple[Any, ...]:
+    """What a multiplier vector is indexed by: the model's name and sizes, the scheme, the
+    number of nodes and variables, and the names of the constraint rows in order."""
+    model = problem.model
+    return (model.name, model.nx, model.nu, tr.scheme, tr.nodes, tr.n, tr.m, tr.row_names())
+
+
+def _warm_start(
+    problem: Problem, tr: Any, init: Solution, solver: str
+) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray] | None, str]:
+    """The starting point from a previous solution, the IPOPT multipliers to start from
+    (None for a primal-only start) and a note on what was (not) reused."""
+    prev = init.problem.model
+    model = problem.model
+    if (prev.name, prev.nx, prev.nu) != (model.name, model.nx, model.nu):
+        raise ValueError(
+            f"init: the previous solution is of model {prev.name} (nx = {prev.nx}, "
+            f"nu = {prev.nu}), this problem's is {model.name} (nx = {model.nx}, nu = {model.nu})"
+        )
+    if (init.scheme, init.nodes) != (tr.scheme, tr.nodes):
+        y0 = init.regrid(tr.scheme, tr.nodes)
+        return y0, None, (
+            f"re-gridded from {init.scheme}, N = {init.nodes} through its interpolant; "
+            "primal only (the multipliers belong to another NLP structure)"
+        )
+    y0 = np.asarray(init.y, dtype=np.float64)
+    if solver != "ipopt":
+        return y0, None, "primal only (the SQP does not take starting multipliers yet)"
+    if init.solver != "ipopt":
+        return y0, None, f"primal only (the multipliers are {init.solver}'s, not IPOPT's)"
+    if init.multipliers is None or init.bound_multipliers is None:
+        return y0, None, "primal only (the previous solution has no multipliers)"
+    duals = (init.multipliers, *init.bound_multipliers)
+    if structure(init.problem, init.transcription) != structure(problem, tr):
+        return y0, None, "primal only (the constraint rows differ from the previous NLP's)"
+    if any(d.shape != (n,) for d, n in zip(duals, (tr.m, tr.n, tr.n))) or not all(
+        np.all(np.isfinite(d)) for d in duals
+    ):
+        return y0, None, "primal only (the previous multipliers are not finite or mis-sized)"
+    return y0, duals, "primal-dual (the previous point and multipliers)"

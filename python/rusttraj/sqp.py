@@ -35,6 +35,7 @@ def solve_sqp(
         "solve_time": wall,
         "timings": timings,
         "multipliers": np.asarray(r["lambda"]),
+        "bound_multipliers": (np.asarray(r["z_lo"]), np.asarray(r["z_hi"])),
         "stats": {
             "qp_iterations": int(r["qp_iterations"]),
             "qp_solves": int(r["qp_solves"]),

@@ -1,0 +1,215 @@
+"""Online replanning: re-solve a task from the current time and state, warm from the
+previous plan.
+
+    planner = rt.Replanner(rt.tasks.ballbot("one_obstacle"), nodes=50, solver="sqp")
+    plan = planner.replan(0.0, x_now)                     # the first plan (cold)
+    plan = planner.replan(0.1, x_now, obstacles=moved)    # later: warm re-solves
+
+Each replan transcribes the task anew (the Rust NLP takes `x_init` and the obstacles only
+at construction) and starts from the previous plan shifted to the new time: its own
+interpolant sampled over the new horizon, dT included, with node 0 at `x_now`. IPOPT also
+starts from the previous multipliers (the constraint rows keep their layout when the
+nodes and the number of obstacles stay the same).
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ._validate import as_float_array, choice, finite, vector
+from .problem import Problem, _check_within
+from .solution import Solution
+from .solve import checked_settings, solve_transcribed, structure
+
+HORIZONS = ("shrinking", "receding")
+# The shortest horizon a shrinking replan keeps, as a fraction of the task's shortest
+# duration (the task's minimum duration shrinks with the elapsed time, but not to zero).
+MIN_HORIZON_FRACTION = 0.05
+
+
+@dataclass
+class ReplanStep:
+    """One replan: its time, the warm start used, iterations, the transcription time
+    (`setup_time`), the solver's wall time and the outcome."""
+
+    t: float
+    warm_start: str
+    iterations: int
+    setup_time: float
+    solve_time: float
+    status: str
+    objective: float
+
+
+class Replanner:
+    """Re-solves `problem` from the current state at every `replan` call.
+
+    `horizon` is "shrinking" (the task keeps its deadline: its duration bounds `t_bounds`
+    shrink by the elapsed time, and the plan's end stays where it was) or "receding" (each
+    replan is the whole task again from the current state, with the task's `t_bounds`; the
+    previous plan is held at its end state to fill the horizon). `max_wall_time` (seconds,
+    per replan) is passed to the solver as its own `max_wall_time` option; a replan that
+    runs out of time returns the solver's status ("maximum_walltime_exceeded" for IPOPT,
+    "time_limit" for the SQP) and its last iterate. `tol`, `max_iter` and `options` are
+    `rt.solve`'s.
+    """
+
+    def __init__(
+        self,
+        problem: Problem,
+        scheme: str = "hermite_simpson",
+        nodes: int = 50,
+        solver: str = "sqp",
+        horizon: str = "shrinking",
+        max_wall_time: float | None = None,
+        tol: float = 1e-6,
+        max_iter: int | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> None:
+        if not isinstance(problem, Problem):
+            raise TypeError("problem: expected a rusttraj Problem (e.g. rt.tasks.ballbot('goto'))")
+        self.problem = problem
+        self.horizon = choice(horizon, "horizon", HORIZONS)
+        self.max_iter, self.options = checked_settings(solver, tol, max_iter, options)
+        if max_wall_time is not None:
+            if not (isinstance(max_wall_time, (int, float)) and max_wall_time > 0):
+                raise ValueError(
+                    f"max_wall_time: expected a positive number of seconds, got {max_wall_time!r}"
+                )
+            if "max_wall_time" in self.options:
+                raise ValueError(
+                    "options['max_wall_time']: pass it as the max_wall_time argument, "
+                    "not in options"
+                )
+            self.options["max_wall_time"] = float(max_wall_time)
+        problem.transcribe(scheme, nodes)  # checks scheme and nodes
+        self.scheme = scheme
+        self.nodes = int(nodes)
+        self.solver = solver
+        self.tol = float(tol)
+        self.solution: Solution | None = None
+        self.t_start: float | None = None
+        self.t_plan: float | None = None
+        self.obstacles: list[tuple[float, float, float]] = list(problem.obstacles)
+        self.history: list[ReplanStep] = []
+
+    def replan(
+        self,
+        t_now: float,
+        x_now: Any,
+        obstacles: Sequence[Sequence[float]] | None = None,
+    ) -> Solution:
+        """The plan from state `x_now` at time `t_now` (the plan's `t = 0` is `t_now`, kept
+        in `t_plan`; the plan is also `self.solution`, and `self.history` records each replan). `obstacles` replaces the task's obstacles from now on (None keeps
+        the current ones). The first call solves cold from the "linear" guess; later calls
+        must have a later `t_now` and start warm from the previous plan."""
+        t_now = float(finite(as_float_array(t_now, "t_now"), "t_now"))
+        x_now = vector(x_now, "x_now", self.problem.model.nx)
+        _check_within("x_now", x_now, self.problem.state_bounds, self.problem.model.state_names)
+        if obstacles is not None:
+            self.obstacles = _obstacles(obstacles)
+        prev = self.solution
+        if prev is not None and self.t_plan is not None and t_now < self.t_plan:
+            raise ValueError(
+                f"t_now: {t_now} is before the previous replan's time {self.t_plan}; "
+                "replans go forward in time"
+            )
+        if self.t_start is None:
+            self.t_start = t_now
+        problem = self._problem_at(t_now, x_now)
+        t0 = time.perf_counter()
+        tr = problem.transcribe(self.scheme, self.nodes)
+        setup_time = time.perf_counter() - t0
+        if prev is None or self.t_plan is None:
+            y0 = np.asarray(tr.initial_guess("linear"))
+            duals, init_name, note = None, "linear", ""
+        else:
+            y0 = self._shifted(prev, t_now - self.t_plan, problem, x_now)
+            duals, note = self._duals(prev, problem, tr)
+            init_name = "replan"
+        sol = solve_transcribed(
+            problem,
+            tr,
+            setup_time,
+            self.solver,
+            y0,
+            duals,
+            init_name,
+            note,
+            self.tol,
+            self.max_iter,
+            self.options,
+        )
+        self.solution, self.t_plan = sol, t_now
+        self.history.append(
+            ReplanStep(
+                t=t_now,
+                warm_start=sol.warm_start,
+                iterations=sol.iterations,
+                setup_time=sol.setup_time,
+                solve_time=sol.solve_time,
+                status=sol.status,
+                objective=sol.objective,
+            )
+        )
+        return sol
+
+    def _problem_at(self, t_now: float, x_now: np.ndarray) -> Problem:
+        """The task from `x_now` at `t_now`, with the current obstacles and, for a shrinking
+        horizon, duration bounds shortened by the time since the first replan."""
+        problem = copy.copy(self.problem)
+        problem.x_init = x_now
+        problem.obstacles = list(self.obstacles)
+        if self.horizon == "shrinking" and self.t_start is not None:
+            elapsed = t_now - self.t_start
+            lo, hi = self.problem.t_bounds
+            floor = MIN_HORIZON_FRACTION * lo
+            new_lo = max(lo - elapsed, floor)
+            problem.t_bounds = (new_lo, max(hi - elapsed, new_lo))
+            problem.t_init = min(max(problem.t_init - elapsed, new_lo), problem.t_bounds[1])
+        return problem
+
+    def _shifted(
+        self, prev: Solution, elapsed: float, problem: Problem, x_now: np.ndarray
+    ) -> np.ndarray:
+        """The previous plan from `elapsed` on, through its interpolant, on this replan's
+        nodes: over its remaining duration (shrinking) or its whole duration with the end
+        state held (receding); dT within the new bounds and node 0 at `x_now`."""
+        lo, hi = problem.t_bounds
+        if self.horizon == "shrinking":
+            duration = float(np.clip(prev.T - elapsed, lo, hi))
+        else:
+            duration = float(np.clip(prev.T, lo, hi))
+        ts = elapsed + np.linspace(0.0, duration, self.nodes)
+        xs, us = prev.interpolate(ts)
+        xs[0] = x_now
+        return np.concatenate([np.hstack([xs, us]).ravel(), [duration / (self.nodes - 1)]])
+
+    def _duals(
+        self, prev: Solution, problem: Problem, tr: Any
+    ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray] | None, str]:
+        """The previous IPOPT multipliers, node by node, if this NLP's rows are laid out as
+        the previous one's; else None and why."""
+        if self.solver != "ipopt":
+            return None, "primal only (the SQP does not take starting multipliers yet)"
+        if prev.multipliers is None or prev.bound_multipliers is None:
+            return None, "primal only (the previous plan has no multipliers)"
+        if structure(prev.problem, prev.transcription) != structure(problem, tr):
+            return None, "primal only (the constraint rows differ from the previous plan's)"
+        duals = (prev.multipliers, *prev.bound_multipliers)
+        if not all(np.all(np.isfinite(d)) for d in duals):
+            return None, "primal only (the previous multipliers are not finite)"
+        return duals, "primal-dual (the previous plan's point, shifted, and multipliers)"
+
+
+def _obstacles(obstacles: Sequence[Sequence[float]]) -> list[tuple[float, float, float]]:
+    obs = finite(as_float_array(list(obstacles), "obstacles"), "obstacles")
+    if obs.size and (obs.ndim != 2 or obs.shape[1] != 3 or np.any(obs[:, 2] < 0)):
+        raise ValueError("obstacles: expected a list of (cx, cy, rho) with rho >= 0")
+    return [(float(a), float(b), float(c)) for a, b, c in obs.reshape(-1, 3)]
