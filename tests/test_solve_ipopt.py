@@ -146,9 +146,10 @@ def test_bad_problem_arguments():
         rt.Problem(m, np.zeros(10), [np.nan] * 10, np.ones(10), np.ones(3))
     with pytest.raises(ValueError, match="Q"):
         rt.Problem(m, np.zeros(10), np.zeros(10), np.ones(9), np.ones(3))
+    # another N or scheme is re-gridded (tests/test_replan.py); another model is refused
     small = rt.solve(rt.tasks.ballbot("goto"), nodes=10, scheme="trapezoidal")
-    with pytest.raises(ValueError, match="init"):
-        rt.solve(rt.tasks.ballbot("goto"), nodes=20, init=small)
+    with pytest.raises(ValueError, match="init.*model"):
+        rt.solve(rt.tasks.quadrotor(), nodes=20, init=small)
 
 
 def test_custom_problem_matches_the_preset():

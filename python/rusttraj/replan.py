@@ -5,8 +5,8 @@ previous plan.
     plan = planner.replan(0.0, x_now)                     # the first plan (cold)
     plan = planner.replan(0.1, x_now, obstacles=moved)    # later: warm re-solves
 
-Each replan transcribes the task anew (the Rust NLP takes `x_init` and the obstacles only
-at construction) and starts from the previous plan shifted to the new time: its own
+Each replan builds the task and its transcription anew (the Rust problem takes `x_init`
+and the obstacles only at construction; `setup_time` of each plan is that cost) and starts from the previous plan shifted to the new time: its own
 interpolant sampled over the new horizon, dT included, with node 0 at `x_now`. IPOPT also
 starts from the previous multipliers (the constraint rows keep their layout when the
 nodes and the number of obstacles stay the same).
@@ -14,7 +14,6 @@ nodes and the number of obstacles stay the same).
 
 from __future__ import annotations
 
-import copy
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -122,8 +121,8 @@ class Replanner:
             )
         if self.t_start is None:
             self.t_start = t_now
-        problem = self._problem_at(t_now, x_now)
         t0 = time.perf_counter()
+        problem = self._problem_at(t_now, x_now)
         tr = problem.transcribe(self.scheme, self.nodes)
         setup_time = time.perf_counter() - t0
         if prev is None or self.t_plan is None:
@@ -162,18 +161,31 @@ class Replanner:
 
     def _problem_at(self, t_now: float, x_now: np.ndarray) -> Problem:
         """The task from `x_now` at `t_now`, with the current obstacles and, for a shrinking
-        horizon, duration bounds shortened by the time since the first replan."""
-        problem = copy.copy(self.problem)
-        problem.x_init = x_now
-        problem.obstacles = list(self.obstacles)
+        horizon, duration bounds shortened by the time since the first replan (built anew:
+        the Rust problem takes its fields only at construction)."""
+        p = self.problem
+        t_bounds, t_init = p.t_bounds, p.t_init
         if self.horizon == "shrinking" and self.t_start is not None:
             elapsed = t_now - self.t_start
-            lo, hi = self.problem.t_bounds
-            floor = MIN_HORIZON_FRACTION * lo
-            new_lo = max(lo - elapsed, floor)
-            problem.t_bounds = (new_lo, max(hi - elapsed, new_lo))
-            problem.t_init = min(max(problem.t_init - elapsed, new_lo), problem.t_bounds[1])
-        return problem
+            lo, hi = p.t_bounds
+            new_lo = max(lo - elapsed, MIN_HORIZON_FRACTION * lo)
+            t_bounds = (new_lo, max(hi - elapsed, new_lo))
+            t_init = min(max(t_init - elapsed, t_bounds[0]), t_bounds[1])
+        return Problem(
+            p.model,
+            x_now,
+            p.x_goal,
+            p.Q,
+            p.R,
+            t_bounds=t_bounds,
+            obstacles=self.obstacles,
+            state_bounds=p.state_bounds,
+            input_bounds=p.input_bounds,
+            clearance=p.clearance,
+            terminal=p.terminal,
+            t_init=t_init,
+            name=p.name,
+        )
 
     def _shifted(
         self, prev: Solution, elapsed: float, problem: Problem, x_now: np.ndarray

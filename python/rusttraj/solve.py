@@ -179,9 +179,13 @@ def _warm_start(
         )
     if (init.scheme, init.nodes) != (tr.scheme, tr.nodes):
         y0 = init.regrid(tr.scheme, tr.nodes)
-        return y0, None, (
-            f"re-gridded from {init.scheme}, N = {init.nodes} through its interpolant; "
-            "primal only (the multipliers belong to another NLP structure)"
+        return (
+            y0,
+            None,
+            (
+                f"re-gridded from {init.scheme}, N = {init.nodes} through its interpolant; "
+                "primal only (the multipliers belong to another NLP structure)"
+            ),
         )
     y0 = np.asarray(init.y, dtype=np.float64)
     if solver != "ipopt":
@@ -193,7 +197,7 @@ def _warm_start(
     duals = (init.multipliers, *init.bound_multipliers)
     if structure(init.problem, init.transcription) != structure(problem, tr):
         return y0, None, "primal only (the constraint rows differ from the previous NLP's)"
-    if any(d.shape != (n,) for d, n in zip(duals, (tr.m, tr.n, tr.n))) or not all(
+    if any(d.shape != (n,) for d, n in zip(duals, (tr.m, tr.n, tr.n), strict=True)) or not all(
         np.all(np.isfinite(d)) for d in duals
     ):
         return y0, None, "primal only (the previous multipliers are not finite or mis-sized)"

@@ -1,0 +1,162 @@
+"""Warm starts from a previous solution (primal-dual for IPOPT, primal otherwise), re-gridding
+across nodes and schemes, and the Replanner."""
+
+import copy
+
+import numpy as np
+import pytest
+from kkt_check import kkt_residual
+
+import rusttraj as rt
+from rusttraj.benchmark.metrics import passes
+
+NODES = 50
+
+
+def moved(problem, dx=0.0, dy=0.0, x_init=None):
+    """`problem` with its first obstacle moved by (dx, dy) (and optionally another start)."""
+    obstacles = list(problem.obstacles)
+    cx, cy, rho = obstacles[0]
+    obstacles[0] = (cx + dx, cy + dy, rho)
+    return rt.Problem(
+        problem.model,
+        problem.x_init if x_init is None else x_init,
+        problem.x_goal,
+        problem.Q,
+        problem.R,
+        t_bounds=problem.t_bounds,
+        obstacles=obstacles,
+        state_bounds=problem.state_bounds,
+        input_bounds=problem.input_bounds,
+        clearance=problem.clearance,
+        terminal=problem.terminal,
+        t_init=problem.t_init,
+        name=problem.name,
+    )
+
+
+@pytest.fixture(scope="module")
+def one_obstacle():
+    return rt.solve(rt.tasks.ballbot("one_obstacle"), nodes=NODES)
+
+
+def test_primal_dual_warm_start_beats_primal_only(one_obstacle):
+    base = one_obstacle
+    assert base.success and base.bound_multipliers is not None
+    problem = moved(base.problem, dx=0.05)
+    cold = rt.solve(problem, nodes=NODES)
+    primal_only = copy.copy(base)
+    primal_only.multipliers = None
+    primal = rt.solve(problem, nodes=NODES, init=primal_only)
+    warm = rt.solve(problem, nodes=NODES, init=base)
+    assert (cold.warm_start, primal.warm_start, warm.warm_start) == (
+        "none",
+        "primal",
+        "primal_dual",
+    )
+    assert "no multipliers" in primal.warm_start_note
+    for sol in (cold, primal, warm):
+        assert sol.success
+        assert sol.objective == pytest.approx(cold.objective, rel=1e-6)
+        assert passes(sol) == passes(cold) == "R"
+        assert kkt_residual(sol) < 1e-5
+    # Loose inequalities, not pinned counts (they vary with CPU, BLAS and MUMPS ordering):
+    # after a 5 cm move the previous multipliers are nearly right, which a primal-only
+    # start (multipliers from a least-squares estimate, the default barrier) cannot use.
+    assert warm.iterations < primal.iterations
+    assert warm.iterations <= cold.iterations
+
+
+def test_structure_mismatch_falls_back_to_primal(one_obstacle):
+    # goto has no obstacle rows: same model, scheme and nodes, other constraint layout.
+    goto = rt.tasks.ballbot("goto")
+    sol = rt.solve(goto, nodes=NODES, init=one_obstacle)
+    assert sol.success and sol.warm_start == "primal"
+    assert "constraint rows differ" in sol.warm_start_note
+    assert kkt_residual(sol) < 1e-5
+    # SQP multipliers are not IPOPT's; an SQP run cannot take multipliers yet.
+    sqp = rt.solve(one_obstacle.problem, nodes=NODES, solver="sqp", init=one_obstacle)
+    assert sqp.success and sqp.warm_start == "primal" and "SQP" in sqp.warm_start_note
+    again = rt.solve(one_obstacle.problem, nodes=NODES, init=sqp)
+    assert again.success and again.warm_start == "primal" and "sqp" in again.warm_start_note
+    assert again.objective == pytest.approx(one_obstacle.objective, rel=1e-6)
+
+
+def test_regrid_across_nodes_and_schemes(one_obstacle):
+    src = one_obstacle
+    for scheme, nodes in (("hermite_simpson", 80), ("trapezoidal", 30)):
+        y = src.regrid(scheme, nodes)
+        t = np.linspace(0.0, src.T, nodes)
+        xs, us = src.interpolate(t)
+        grid = y[:-1].reshape(nodes, src.nx + src.nu)
+        np.testing.assert_allclose(grid[:, : src.nx], xs, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(grid[:, src.nx :], us, rtol=0, atol=1e-14)
+        assert y[-1] == pytest.approx(src.T / (nodes - 1), rel=1e-14)
+        sol = rt.solve(src.problem, scheme=scheme, nodes=nodes, init=src)
+        assert sol.success and sol.warm_start == "primal"
+        assert "re-gridded from hermite_simpson, N = 50" in sol.warm_start_note
+        assert passes(sol) == "R" and kkt_residual(sol) < 1e-5
+    # the states in between nodes follow the Hermite cubic, not a straight line
+    mid = src.regrid("hermite_simpson", 2 * NODES - 1)[:-1].reshape(-1, src.nx + src.nu)[1::2]
+    chords = 0.5 * (src.x[:-1] + src.x[1:])
+    assert np.max(np.abs(mid[:, : src.nx] - chords)) > 1e-6
+    with pytest.raises(ValueError, match="model"):
+        rt.solve(rt.tasks.quadrotor(), nodes=NODES, init=src)
+
+
+def test_solution_round_trip_keeps_warm_start_fields(one_obstacle):
+    sol = rt.solve(one_obstacle.problem, nodes=NODES, init=one_obstacle)
+    back = rt.Solution.from_dict(sol.to_dict())
+    assert back.warm_start == "primal_dual" and back.warm_start_note == sol.warm_start_note
+    for a, b in zip(back.bound_multipliers, sol.bound_multipliers, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "sqp"])
+def test_replanner_after_a_push_and_a_moved_obstacle(solver):
+    problem = rt.tasks.ballbot("one_obstacle")
+    planner = rt.Replanner(problem, nodes=NODES, solver=solver, horizon="shrinking")
+    first = planner.replan(0.0, problem.x_init)
+    assert first.success and first.warm_start == "none"
+    xs, _ = first.interpolate(0.1)
+    x_now = xs[0].copy()
+    x_now[1] += 0.2  # a 0.2 rad/s push on the roll rate
+    cx, cy, rho = problem.obstacles[0]
+    sol = planner.replan(0.1, x_now, obstacles=[(cx + 0.05, cy, rho)])
+    assert sol.success
+    assert sol.warm_start == ("primal_dual" if solver == "ipopt" else "primal")
+    np.testing.assert_allclose(sol.x[0], x_now, rtol=0, atol=1e-9)
+    assert sol.problem.obstacles == [(cx + 0.05, cy, rho)]
+    assert sol.T <= first.T - 0.1 + 1e-6, "shrinking: the deadline stays"
+    assert sol.max_violation < 1e-6 and passes(sol) == "R"
+    assert kkt_residual(sol) < 1e-5
+    assert [s.t for s in planner.history] == [0.0, 0.1]
+    assert planner.history[1].iterations == sol.iterations
+
+
+def test_replanner_receding_keeps_the_task_duration_bounds():
+    problem = rt.tasks.ballbot("one_obstacle")
+    planner = rt.Replanner(problem, nodes=NODES, solver="ipopt", horizon="receding")
+    first = planner.replan(0.0, problem.x_init)
+    xs, _ = first.interpolate(0.2)
+    sol = planner.replan(0.2, xs[0])
+    assert sol.success and sol.problem.t_bounds == problem.t_bounds
+    assert sol.warm_start == "primal_dual" and kkt_residual(sol) < 1e-5
+
+
+def test_replanner_rejects_bad_arguments():
+    problem = rt.tasks.ballbot("one_obstacle")
+    with pytest.raises(ValueError, match="horizon"):
+        rt.Replanner(problem, horizon="sliding")
+    with pytest.raises(ValueError, match="max_wall_time"):
+        rt.Replanner(problem, max_wall_time=-1.0)
+    with pytest.raises(ValueError, match="solver"):
+        rt.Replanner(problem, solver="snopt")
+    planner = rt.Replanner(problem, nodes=10, solver="sqp", max_wall_time=5.0)
+    with pytest.raises(ValueError, match="x_now"):
+        planner.replan(0.0, np.zeros(3))
+    planner.replan(1.0, problem.x_init)
+    with pytest.raises(ValueError, match="t_now"):
+        planner.replan(0.5, problem.x_init)
+    with pytest.raises(ValueError, match="obstacles"):
+        planner.replan(1.5, problem.x_init, obstacles=[(0.0, 1.0)])
