@@ -9,30 +9,15 @@ from kkt_check import kkt_residual
 
 import rusttraj as rt
 from rusttraj.benchmark.metrics import passes
+from rusttraj.replan import problem_with
 
 NODES = 50
 
 
-def moved(problem, dx=0.0, dy=0.0, x_init=None):
-    """`problem` with its first obstacle moved by (dx, dy) (and optionally another start)."""
-    obstacles = list(problem.obstacles)
-    cx, cy, rho = obstacles[0]
-    obstacles[0] = (cx + dx, cy + dy, rho)
-    return rt.Problem(
-        problem.model,
-        problem.x_init if x_init is None else x_init,
-        problem.x_goal,
-        problem.Q,
-        problem.R,
-        t_bounds=problem.t_bounds,
-        obstacles=obstacles,
-        state_bounds=problem.state_bounds,
-        input_bounds=problem.input_bounds,
-        clearance=problem.clearance,
-        terminal=problem.terminal,
-        t_init=problem.t_init,
-        name=problem.name,
-    )
+def moved(problem, dx=0.0, dy=0.0):
+    """`problem` with its first obstacle moved by (dx, dy)."""
+    (cx, cy, rho), *rest = problem.obstacles
+    return problem_with(problem, obstacles=[(cx + dx, cy + dy, rho), *rest])
 
 
 @pytest.fixture(scope="module")
@@ -160,3 +145,15 @@ def test_replanner_rejects_bad_arguments():
         planner.replan(0.5, problem.x_init)
     with pytest.raises(ValueError, match="obstacles"):
         planner.replan(1.5, problem.x_init, obstacles=[(0.0, 1.0)])
+
+
+def test_bench_replan_prints_the_cold_warm_table(capsys):
+    from rusttraj import cli
+
+    argv = ["bench", "replan", "--tasks", "ballbot/one_obstacle", "--nodes", "12"]
+    assert cli.main([*argv, "--moves", "2"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    starts = [line.split("|")[4].strip() for line in lines[2:]]
+    assert starts == ["cold", "primal", "primal_dual", "cold", "primal"]
+    for line in lines[2:]:
+        assert line.split("|")[5].strip() == "2/2", line

@@ -154,6 +154,22 @@ def _bench_sqp(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_replan(args: argparse.Namespace) -> int:
+    from .benchmark.replan import format_table, replan_table
+
+    rows = replan_table(
+        tasks=args.tasks,
+        nodes=args.nodes,
+        solvers=args.solvers,
+        scheme=args.scheme,
+        moves=args.moves,
+        distance=args.distance,
+        seed=args.seed,
+    )
+    print(format_table(rows))
+    return 0
+
+
 def _fail(message: str) -> int:
     print(f"rusttraj: error: {message}", file=sys.stderr)
     return 2
@@ -345,6 +361,22 @@ def build_parser() -> argparse.ArgumentParser:
     sqp.add_argument("--repeats", type=_positive, default=3)
     sqp.add_argument("--time-limit", type=float, default=120.0, help="per SQP solve [s]")
     sqp.set_defaults(func=_bench_sqp)
+    replan = bench_sub.add_parser(
+        "replan",
+        help="cold against warm (primal, primal-dual) re-solves after an obstacle moves",
+    )
+    from .benchmark.replan import DEFAULT_TASKS
+
+    replan.add_argument("--tasks", nargs="+", default=list(DEFAULT_TASKS), metavar="TASK")
+    replan.add_argument("--nodes", type=_positive, nargs="+", default=[25, 50, 100])
+    replan.add_argument("--solvers", nargs="+", default=["ipopt", "sqp"], choices=["ipopt", "sqp"])
+    replan.add_argument(
+        "--scheme", default="hermite_simpson", choices=["euler", "trapezoidal", "hermite_simpson"]
+    )
+    replan.add_argument("--moves", type=_positive, default=20, help="obstacle moves per case")
+    replan.add_argument("--distance", type=float, default=0.05, help="obstacle move [m]")
+    replan.add_argument("--seed", type=int, default=0)
+    replan.set_defaults(func=_bench_replan)
     peers = bench_sub.add_parser(
         "peers", help="the same ballbot NLP in CasADi vs rusttraj (needs rusttraj[peers])"
     )
