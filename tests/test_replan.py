@@ -127,6 +127,10 @@ def test_replanner_receding_keeps_the_task_duration_bounds():
     sol = planner.replan(0.2, xs[0])
     assert sol.success and sol.problem.t_bounds == problem.t_bounds
     assert sol.warm_start == "primal_dual" and kkt_residual(sol) < 1e-5
+    ahead = planner.continuation(0.3, xs[0])
+    assert ahead.status == "continued_plan" and not ahead.success
+    np.testing.assert_allclose(ahead.x[0], xs[0], rtol=0, atol=0)
+    np.testing.assert_allclose(ahead.x[1:], sol.interpolate(0.1 + ahead.t[1:])[0], atol=1e-12)
 
 
 def test_replanner_rejects_bad_arguments():
@@ -157,3 +161,33 @@ def test_bench_replan_prints_the_cold_warm_table(capsys):
     assert starts == ["cold", "primal", "primal_dual", "cold", "primal"]
     for line in lines[2:]:
         assert line.split("|")[5].strip() == "2/2", line
+
+
+def test_closed_loop_replans_around_a_moved_obstacle():
+    task = rt.tasks.ballbot("one_obstacle")
+    cx, cy, rho = task.obstacles[0]
+    moved_obstacle = (cx + 0.1, cy, rho)  # 10 cm towards the planned path, seen at t = 1 s
+    keep_out = rho + task.clearance
+    planner = rt.Replanner(task, nodes=30, solver="ipopt")
+    plan = planner.replan(0.0, task.x_init)
+    sim = rt.simulate(
+        plan,
+        replanner=planner,
+        replan_every=0.5,
+        obstacles=lambda t: [moved_obstacle] if t >= 1.0 else None,
+    )
+    assert sim.ok and sim.final_position_error < 1e-3
+    assert [r.t for r in sim.replans] == pytest.approx([0.5, 1.0, 1.5, 2.0, 2.5, 3.0])
+    assert np.all(np.diff(sim.t) > 0) and sim.t[-1] == pytest.approx(plan.T)
+    after = sim.t >= 1.0
+
+    def clearance(s):
+        return np.min(np.hypot(s.position[after, 0] - cx - 0.1, s.position[after, 1] - cy))
+
+    # The plans keep out at the nodes; tracking between them costs a few millimetres.
+    assert clearance(sim) > keep_out - 0.01
+    # The plan made once, tracked by TVLQR, runs 10 cm into the moved obstacle's margin.
+    once = rt.simulate(plan, rt.tvlqr(plan), samples=len(sim.t))
+    assert once.ok and clearance(once) < keep_out - 0.05
+    with pytest.raises(ValueError, match="controller"):
+        rt.simulate(plan, rt.tvlqr(plan), replanner=planner)

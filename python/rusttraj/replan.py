@@ -97,6 +97,7 @@ class Replanner:
         self.t_plan: float | None = None
         self.obstacles: list[tuple[float, float, float]] = list(problem.obstacles)
         self.history: list[ReplanStep] = []
+        self._t_last: float | None = None
 
     def replan(
         self,
@@ -104,8 +105,11 @@ class Replanner:
         x_now: Any,
         obstacles: Sequence[Sequence[float]] | None = None,
     ) -> Solution:
-        """The plan from state `x_now` at time `t_now` (the plan's `t = 0` is `t_now`, kept
-        in `t_plan`; the plan is also `self.solution`, and `self.history` records each replan). `obstacles` replaces the task's obstacles from now on (None keeps
+        """The plan from state `x_now` at time `t_now` (the plan's `t = 0` is `t_now`).
+        A successful plan becomes `self.solution` (made at `self.t_plan`), the start of the
+        next replan; a failed one is returned (a status, never an exception) and leaves
+        them as they were, so that `continuation` can carry on with the last good plan.
+        `self.history` records every replan. `obstacles` replaces the task's obstacles from now on (None keeps
         the current ones). The first call solves cold from the "linear" guess; later calls
         must have a later `t_now` and start warm from the previous plan."""
         t_now = float(finite(as_float_array(t_now, "t_now"), "t_now"))
@@ -114,9 +118,9 @@ class Replanner:
         if obstacles is not None:
             self.obstacles = _obstacles(obstacles)
         prev = self.solution
-        if prev is not None and self.t_plan is not None and t_now < self.t_plan:
+        if self._t_last is not None and t_now < self._t_last:
             raise ValueError(
-                f"t_now: {t_now} is before the previous replan's time {self.t_plan}; "
+                f"t_now: {t_now} is before the previous replan's time {self._t_last}; "
                 "replans go forward in time"
             )
         if self.t_start is None:
@@ -145,7 +149,9 @@ class Replanner:
             self.max_iter,
             self.options,
         )
-        self.solution, self.t_plan = sol, t_now
+        self._t_last = t_now
+        if sol.success or prev is None:
+            self.solution, self.t_plan = sol, t_now
         self.history.append(
             ReplanStep(
                 t=t_now,
@@ -157,6 +163,36 @@ class Replanner:
                 objective=sol.objective,
             )
         )
+        return sol
+
+    def continuation(self, t_now: float, x_now: Any) -> Solution:
+        """The last successful plan shifted to `t_now` and `x_now`, as the next replan would
+        start from it, unsolved (status "continued_plan", `success = False`): a reference to
+        track when a replan fails."""
+        prev, t_plan = self.solution, self.t_plan
+        if prev is None or t_plan is None:
+            raise ValueError("continuation: no plan yet (call replan first)")
+        x_now = vector(x_now, "x_now", self.problem.model.nx)
+        problem = self._problem_at(float(t_now), x_now)
+        y = self._shifted(prev, float(t_now) - t_plan, problem, x_now)
+        tr = problem.transcribe(self.scheme, self.nodes)
+        sol = Solution(
+            problem=problem,
+            scheme=self.scheme,
+            nodes=self.nodes,
+            solver=self.solver,
+            y=y,
+            success=False,
+            status="continued_plan",
+            iterations=0,
+            objective=float(tr.objective(y)),
+            setup_time=0.0,
+            solve_time=0.0,
+            init="replan",
+            warm_start="primal",
+            warm_start_note="the last successful plan, shifted, not re-solved",
+        )
+        sol._tr = tr
         return sol
 
     def _problem_at(self, t_now: float, x_now: np.ndarray) -> Problem:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import statistics
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -34,7 +34,8 @@ FALL_ANGLE = 1.4
 class Simulation:
     """A simulated run: samples `t (K,)`, `x (K, nx)`, the applied (feedforward + feedback)
     input `u (K, nu)` (an input disturbance, which acts on the plant, is not included), and
-    the plan `x_plan, u_plan` at the same times. `status` is "ok", "diverged" (tilt over
+    the plan `x_plan, u_plan` at the same times (with replanning: the plan in force at each
+    time; `replans` then holds one `ReplanStep` per replan). `status` is "ok", "diverged" (tilt over
     `FALL_ANGLE` or deviation over `max_deviation`), "failed" (the integrator could not
     continue, e.g. non-finite f) or "controller_failed" (the controller's Riccati sweep had
     failed; nothing is simulated). Samples after `failure_time` are NaN, and `x_end`,
@@ -61,6 +62,7 @@ class Simulation:
     position: np.ndarray
     nfev: int = 0
     closed_loop: bool = True
+    replans: list[Any] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -140,6 +142,9 @@ def simulate(
     control_rate: float = 1000.0,
     max_deviation: float = 10.0,
     saturate: bool = True,
+    replanner: Any = None,
+    replan_every: float = 0.1,
+    obstacles: Callable[[float], Any] | None = None,
 ) -> Simulation:
     """Simulates the plan `sol` on the nonlinear dynamics from `x0` (default: the plan's
     initial state) over `[0, t_final]` (default `T`; after `T` the reference holds `x*(T)`
@@ -156,7 +161,36 @@ def simulate(
     is the controller's plan. With `saturate` (default) the commanded input is clipped to
     the problem's `input_bounds`, as a real actuator saturates; `saturate=False` applies it
     unclipped. Divergence is a status, never an exception.
+
+    With `replanner` (an `rt.Replanner` whose latest plan is `sol`, made at its `t_plan`),
+    the loop replans every `replan_every` seconds from the simulated state (and from
+    `obstacles(t)`, the obstacles known at time t, if given) and tracks each plan with
+    `tvlqr(plan)` (default weights) until the next; after a failed replan it tracks the last
+    good plan, shifted (`Replanner.continuation`). `controller` must then be None, and
+    `t_final` defaults to the first plan's `T`.
     """
+    if replanner is not None:
+        return _simulate_replanning(
+            sol,
+            replanner,
+            replan_every,
+            obstacles,
+            controller,
+            x0,
+            t_final,
+            disturbance,
+            rtol=rtol,
+            atol=atol,
+            model=model,
+            noise=noise,
+            seed=seed,
+            samples=samples,
+            control_rate=control_rate,
+            max_deviation=max_deviation,
+            saturate=saturate,
+        )
+    if obstacles is not None:
+        raise ValueError("obstacles: only with a replanner (a fixed plan cannot react to them)")
     plan_model: Model = sol.problem.model
     plant = plan_model if model is None else model
     if not isinstance(plant, Model) or (plant.nx, plant.nu) != (plan_model.nx, plan_model.nu):
@@ -272,6 +306,116 @@ def simulate(
     if bounds is not None:
         u = np.clip(u, u_lo, u_hi)
     return _finish(sol, ts, xs, u, x_plan, u_plan, status, fail, t_end, x_end, nfev, closed)
+
+
+def _simulate_replanning(
+    sol: Any,
+    replanner: Any,
+    replan_every: float,
+    obstacles: Callable[[float], Any] | None,
+    controller: Controller | None,
+    x0: Any,
+    t_final: float | None,
+    disturbance: Any,
+    samples: int,
+    **sim_kwargs: Any,
+) -> Simulation:
+    """`simulate` with replanning: windows of `replan_every` seconds, each tracking the plan
+    made at its start with TVLQR; the windows' samples joined into one Simulation."""
+    if controller is not None:
+        raise ValueError("controller: with a replanner, each plan gets its own tvlqr(plan)")
+    if replanner.solution is not sol or replanner.t_plan is None:
+        raise ValueError("sol: expected the replanner's latest plan (planner.solution)")
+    if not (isinstance(replan_every, (int, float)) and np.isfinite(replan_every)):
+        raise ValueError(
+            f"replan_every: expected a positive number of seconds, got {replan_every!r}"
+        )
+    if replan_every <= 0:
+        raise ValueError(
+            f"replan_every: expected a positive number of seconds, got {replan_every!r}"
+        )
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 2:
+        raise ValueError(f"samples: expected an integer >= 2, got {samples!r}")
+    d_in, d_state = _disturbances(disturbance)
+    t_start = float(replanner.t_plan)
+    duration = float(sol.T) if t_final is None else float(t_final)
+    if not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f"t_final: expected a finite positive duration, got {t_final}")
+    x = as_float_array(sol.x[0] if x0 is None else x0, "x0").copy()
+    windows = int(np.ceil(duration / replan_every - 1e-9))
+    per_window = max(2, int(np.ceil(samples / windows)) + 1)
+    plan, first = sol, len(replanner.history)
+    pieces: list[tuple[float, Simulation, Any]] = []
+    for i in range(windows):
+        t_now = t_start + i * replan_every
+        if i > 0:
+            known = None if obstacles is None else obstacles(t_now - t_start)
+            plan = replanner.replan(t_now, x, obstacles=known)
+            if not plan.success:
+                plan = replanner.continuation(t_now, x)
+        span = min(replan_every, duration - i * replan_every)
+        offset = t_now - t_start
+
+        def shifted(d: Callable | None, offset: float = offset) -> Callable | None:
+            return None if d is None else (lambda t: d(t + offset))
+
+        window = simulate(
+            plan,
+            tvlqr(plan, require_solved=False),
+            x0=x,
+            t_final=span,
+            disturbance={"input": shifted(d_in), "state": shifted(d_state)}
+            if d_in is not None or d_state is not None
+            else None,
+            samples=per_window,
+            **sim_kwargs,
+        )
+        pieces.append((offset, window, plan))
+        if not window.ok:
+            break
+        x = window.x_end
+    ts = np.concatenate(
+        [o + w.t[: None if k == len(pieces) - 1 else -1] for k, (o, w, _) in enumerate(pieces)]
+    )
+
+    def joined(name: str) -> np.ndarray:
+        return np.concatenate(
+            [
+                getattr(w, name)[: None if k == len(pieces) - 1 else -1]
+                for k, (_, w, _) in enumerate(pieces)
+            ]
+        )
+
+    offset, last, last_plan = pieces[-1]
+    fail = None if last.failure_time is None else offset + last.failure_time
+    status = last.status
+    t_end = offset + last.t_end
+    x_goal = np.asarray(sol.problem.x_goal, dtype=np.float64)
+    reached = status == "ok" and bool(np.all(np.isfinite(last.x_end)))
+    model = sol.problem.model
+    pe = position(model, last.x_end[None])[0] if reached else None
+    pg = position(model, x_goal[None])[0]
+    inf = float("inf")
+    return Simulation(
+        t=ts,
+        x=joined("x"),
+        u=joined("u"),
+        x_plan=joined("x_plan"),
+        u_plan=joined("u_plan"),
+        status=status,
+        failure_time=fail,
+        t_end=float(t_end),
+        x_end=last.x_end,
+        final_error=float(np.max(np.abs(last.x_end - x_goal))) if reached else inf,
+        final_plan_error=last.final_plan_error,
+        final_position_error=float(np.linalg.norm(pe - pg)) if pe is not None else inf,
+        max_position_deviation=float(np.nanmax([w.max_position_deviation for _, w, _ in pieces])),
+        max_state_deviation=float(np.nanmax([w.max_state_deviation for _, w, _ in pieces])),
+        position=joined("position"),
+        nfev=sum(w.nfev for _, w, _ in pieces),
+        closed_loop=True,
+        replans=list(replanner.history[first:]),
+    )
 
 
 def _finish(
