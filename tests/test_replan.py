@@ -70,7 +70,7 @@ def test_structure_mismatch_falls_back_to_primal(one_obstacle):
 def test_regrid_across_nodes_and_schemes(one_obstacle):
     src = one_obstacle
     for scheme, nodes in (("hermite_simpson", 80), ("trapezoidal", 30)):
-        y = src.regrid(scheme, nodes)
+        y = src.regrid(nodes)
         t = np.linspace(0.0, src.T, nodes)
         xs, us = src.interpolate(t)
         grid = y[:-1].reshape(nodes, src.nx + src.nu)
@@ -82,7 +82,7 @@ def test_regrid_across_nodes_and_schemes(one_obstacle):
         assert "re-gridded from hermite_simpson, N = 50" in sol.warm_start_note
         assert passes(sol) == "R" and kkt_residual(sol) < 1e-5
     # the states in between nodes follow the Hermite cubic, not a straight line
-    mid = src.regrid("hermite_simpson", 2 * NODES - 1)[:-1].reshape(-1, src.nx + src.nu)[1::2]
+    mid = src.regrid(2 * NODES - 1)[:-1].reshape(-1, src.nx + src.nu)[1::2]
     chords = 0.5 * (src.x[:-1] + src.x[1:])
     assert np.max(np.abs(mid[:, : src.nx] - chords)) > 1e-6
     with pytest.raises(ValueError, match="model"):

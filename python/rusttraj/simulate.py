@@ -318,19 +318,19 @@ def _simulate_replanning(
     t_final: float | None,
     disturbance: Any,
     samples: int,
+    seed: int | None,
     **sim_kwargs: Any,
 ) -> Simulation:
     """`simulate` with replanning: windows of `replan_every` seconds, each tracking the plan
-    made at its start with TVLQR; the windows' samples joined into one Simulation."""
+    made at its start with TVLQR; the windows' samples joined into one Simulation. Window
+    `i` draws its measurement noise with `seed + i`."""
     if controller is not None:
         raise ValueError("controller: with a replanner, each plan gets its own tvlqr(plan)")
     if replanner.solution is not sol or replanner.t_plan is None:
         raise ValueError("sol: expected the replanner's latest plan (planner.solution)")
-    if not (isinstance(replan_every, (int, float)) and np.isfinite(replan_every)):
-        raise ValueError(
-            f"replan_every: expected a positive number of seconds, got {replan_every!r}"
-        )
-    if replan_every <= 0:
+    if not (
+        isinstance(replan_every, (int, float)) and np.isfinite(replan_every) and replan_every > 0
+    ):
         raise ValueError(
             f"replan_every: expected a positive number of seconds, got {replan_every!r}"
         )
@@ -368,6 +368,7 @@ def _simulate_replanning(
             if d_in is not None or d_state is not None
             else None,
             samples=per_window,
+            seed=None if seed is None else seed + i,
             **sim_kwargs,
         )
         pieces.append((offset, window, plan))
@@ -386,7 +387,7 @@ def _simulate_replanning(
             ]
         )
 
-    offset, last, last_plan = pieces[-1]
+    offset, last, _ = pieces[-1]
     fail = None if last.failure_time is None else offset + last.failure_time
     status = last.status
     t_end = offset + last.t_end

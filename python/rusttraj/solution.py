@@ -160,10 +160,11 @@ class Solution:
                 xs = h00 * xa + h10 * h * fa + h01 * xb + h11 * h * fb
         return xs, us
 
-    def regrid(self, scheme: str, nodes: int) -> np.ndarray:
-        """This trajectory as a decision vector for `scheme` on `nodes` nodes: states and
-        inputs from this solution's own interpolant (`interpolate`) at the new nodes over the
-        same duration `T`, and `dT = T / (nodes - 1)`."""
+    def regrid(self, nodes: int) -> np.ndarray:
+        """This trajectory as a decision vector on `nodes` nodes (the layout is the same
+        for every scheme): states and inputs from this solution's own interpolant
+        (`interpolate`) at the new nodes over the same duration `T`, and
+        `dT = T / (nodes - 1)`."""
         if isinstance(nodes, bool) or not isinstance(nodes, (int, np.integer)) or nodes < 2:
             raise ValueError(f"nodes: expected an integer >= 2, got {nodes!r}")
         xs, us = self.interpolate(np.linspace(0.0, self.T, int(nodes)))

@@ -178,7 +178,7 @@ def _warm_start(
             f"nu = {prev.nu}), this problem's is {model.name} (nx = {model.nx}, nu = {model.nu})"
         )
     if (init.scheme, init.nodes) != (tr.scheme, tr.nodes):
-        y0 = init.regrid(tr.scheme, tr.nodes)
+        y0 = init.regrid(tr.nodes)
         return (
             y0,
             None,
