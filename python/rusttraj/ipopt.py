@@ -220,8 +220,8 @@ def warm_start_options(tol: float) -> dict[str, Any]:
     """IPOPT options of a primal-dual warm start: start from the given multipliers, with a
     barrier parameter near the one a solve to `tol` ends with (`tol / 100`; a near-optimal
     point needs little centring) and small pushes of the point, the slacks and the bound
-    multipliers away from their bounds (1e-5, where the defaults 1e-2 and 1e-3 would move
-    an active obstacle or input constraint well off its optimum)."""
+    multipliers away from their bounds (1e-5, where the defaults, 1e-3, would move an
+    active obstacle or input constraint well off its optimum)."""
     push = 1e-5
     return {
         "warm_start_init_point": "yes",
