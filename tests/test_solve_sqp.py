@@ -118,6 +118,52 @@ def test_sqp_reaches_the_ipopt_minimum_and_satisfies_kkt(task, scheme, init):
     assert sqp.stats["qp_warm_solves"] >= 0.6 * sqp.stats["qp_solves"]
 
 
+# IPOPT's minima of one_obstacle from the zero guess (solve_succeeded, tol 1e-6).
+ZERO_GUESS_MINIMA = {("trapezoidal", 40): 55.116635, ("hermite_simpson", 25): 53.742832}
+
+
+@pytest.mark.parametrize("scheme, nodes", sorted(ZERO_GUESS_MINIMA))
+def test_funnel_sqp_solves_one_obstacle_from_the_zero_guess(scheme, nodes):
+    """From the zero guess every node sits at the start with the time step on its bound, so
+    the first QPs are infeasible: the restoration phase reduces the violation, then the
+    funnel lets the objective decrease without a penalty that has to outgrow the
+    multipliers. The SQP reaches IPOPT's minimum, on the same side of the obstacle."""
+    prob = rt.tasks.ballbot("one_obstacle")
+    kw = dict(scheme=scheme, nodes=nodes, init="zero")
+    sqp = rt.solve(prob, solver="sqp", **kw)
+    ipopt = rt.solve(prob, solver="ipopt", **kw)
+    assert sqp.success, sqp.status
+    assert ipopt.objective == pytest.approx(ZERO_GUESS_MINIMA[(scheme, nodes)], rel=1e-6)
+    assert sqp.objective == pytest.approx(ipopt.objective, rel=1e-5)
+    assert passes(sqp) == passes(ipopt)
+    assert sqp.stats["primal_infeasibility"] <= 1e-6
+    assert sqp.stats["dual_infeasibility"] <= 1e-6
+    assert kkt_residual(sqp) <= 1e-5
+
+
+def test_infeasible_time_bounds_end_as_infeasible_at_a_reduced_violation():
+    """With T in [0.3, 0.4] s the bounded inputs cannot pass both obstacles (IPOPT reports
+    infeasible_problem_detected): the SQP ends with status `infeasible` at a point whose
+    violation is below the start's, not at a limit."""
+    base = rt.tasks.ballbot("two_obstacles_bounds")
+    spec = base.to_dict()
+    spec.update(t_bounds=(0.3, 0.4), t_init=None)
+    prob = rt.Problem.from_dict(spec)
+    kw = dict(scheme="trapezoidal", nodes=100, init="linear")
+    sol = rt.solve(prob, solver="sqp", options={"max_wall_time": 60.0}, **kw)
+    assert sol.status == "infeasible" and not sol.success
+    tr = sol.transcription
+    lo, hi = tr.constraint_bounds()
+
+    def l1_violation(y):
+        g = np.zeros(tr.m)
+        tr.constraints(y, g)
+        return float(np.sum(np.maximum(lo - g, 0) + np.maximum(g - hi, 0)))
+
+    assert sol.max_violation > 1e-2
+    assert l1_violation(sol.y) < l1_violation(np.asarray(tr.initial_guess("linear")))
+
+
 def test_sqp_solves_two_obstacles_bounds_from_the_linear_guess():
     """The linear guess runs through the obstacle centres, where the keep-out rows have
     nearly vanishing gradients: the QPs are infeasible and the penalty grows to its cap.
@@ -132,7 +178,11 @@ def test_sqp_solves_two_obstacles_bounds_from_the_linear_guess():
     assert sqp.objective == pytest.approx(ipopt.objective, rel=1e-5)
     assert sqp.stats["dual_infeasibility"] <= 1e-6 and kkt_residual(sqp) <= 1e-5
     crawl = rt.solve(
-        prob, solver="sqp", max_iter=30, options={"elastic_multiplier_limit": 1e12}, **kw
+        prob,
+        solver="sqp",
+        max_iter=30,
+        options={"globalization": "merit", "elastic_multiplier_limit": 1e12},
+        **kw,
     )
     assert not crawl.success and crawl.stats["primal_infeasibility"] > 1e-3
 

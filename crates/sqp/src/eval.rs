@@ -48,9 +48,15 @@ impl<'a, N: Nlp + ?Sized> Evaluator<'a, N> {
         all_finite(grad) && all_finite(jac)
     }
 
-    /// Lagrangian Hessian values (objective factor 1) at `(y, lambda)`; false if not finite.
-    pub(crate) fn hessian(&mut self, y: &[f64], lambda: &[f64], values: &mut [f64]) -> bool {
-        self.timed(|nlp| nlp.hessian_values(y, 1.0, lambda, values));
+    /// Values of the Hessian of `obj_factor J + lambda . g` at `y`; false if not finite.
+    pub(crate) fn hessian(
+        &mut self,
+        y: &[f64],
+        obj_factor: f64,
+        lambda: &[f64],
+        values: &mut [f64],
+    ) -> bool {
+        self.timed(|nlp| nlp.hessian_values(y, obj_factor, lambda, values));
         all_finite(values)
     }
 }

@@ -214,22 +214,7 @@ impl HessianModel {
     /// the values `a` of the constraint matrix. False if no acceptable regularisation was
     /// found.
     pub(crate) fn fill(&mut self, a: &[f64], p: &mut [f64]) -> bool {
-        self.hess.fill(0.0);
-        match &self.source {
-            Source::Exact { coo_to_p, values } => {
-                for (&pos, &v) in coo_to_p.iter().zip(values) {
-                    self.hess[pos] += v;
-                }
-            }
-            Source::Bfgs(bfgs) => {
-                for col in 0..self.diag.len() {
-                    for k in self.pattern.colptr[col]..self.pattern.colptr[col + 1] {
-                        self.hess[k] = bfgs.get(self.pattern.rowval[k], col);
-                    }
-                }
-            }
-        }
-        self.base.copy_from_slice(&self.hess);
+        self.load();
         match self.convexification {
             None => {}
             Some(Convexification::Gershgorin) => gershgorin_shift(
@@ -247,6 +232,26 @@ impl HessianModel {
         let delta = self.reg.decayed();
         shifted(&self.base, &self.diag, delta, p);
         true
+    }
+
+    /// Writes the unconvexified values into `hess` and `base`.
+    fn load(&mut self) {
+        self.hess.fill(0.0);
+        match &self.source {
+            Source::Exact { coo_to_p, values } => {
+                for (&pos, &v) in coo_to_p.iter().zip(values) {
+                    self.hess[pos] += v;
+                }
+            }
+            Source::Bfgs(bfgs) => {
+                for col in 0..self.diag.len() {
+                    for k in self.pattern.colptr[col]..self.pattern.colptr[col + 1] {
+                        self.hess[k] = bfgs.get(self.pattern.rowval[k], col);
+                    }
+                }
+            }
+        }
+        self.base.copy_from_slice(&self.hess);
     }
 
     /// Tries the relative weights `0, rho_next, 10 rho_next, 100 rho_next` without
@@ -328,6 +333,13 @@ impl HessianModel {
                 true
             }
             None => false,
+        }
+    }
+
+    /// Adds `value` to the diagonal of `P`.
+    pub(crate) fn add_diagonal(&self, p: &mut [f64], value: f64) {
+        for &k in &self.diag {
+            p[k] += value;
         }
     }
 

@@ -44,6 +44,21 @@ pub enum Convexification {
     Gershgorin,
 }
 
+/// How a step of the QP direction is accepted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Globalization {
+    /// The funnel method (see the `funnel` module): a trial point must stay inside a
+    /// shrinking bound on the constraint violation and decrease either the objective (when
+    /// the QP predicts an objective decrease dominating the violation) or the violation,
+    /// with the l1 merit `sigma f + theta` as a fallback. The default: from poor starts the
+    /// iterates first become feasible and then minimise the objective, without a penalty
+    /// parameter that has to grow past the multipliers.
+    Funnel,
+    /// Backtracking on the l1 exact-penalty merit `f + nu theta`, `nu` raised to exceed the
+    /// multipliers and the elastic QP's steering penalty.
+    Merit,
+}
+
 /// A value given to [`SqpSettings::set_option`].
 #[derive(Debug, Clone, PartialEq)]
 pub enum OptionValue {
@@ -115,6 +130,8 @@ pub struct SqpSettings {
     pub tol: f64,
     /// Hessian of the QP subproblems (`"exact"` or `"bfgs"`). Default [`HessianMode::Exact`].
     pub hessian: HessianMode,
+    /// Step acceptance (`"funnel"` or `"merit"`). Default [`Globalization::Funnel`].
+    pub globalization: Globalization,
     /// Convexification of the exact Hessian (`"augmented"`, `"inertia"` or
     /// `"gershgorin"`). Default [`Convexification::Augmented`].
     pub convexification: Convexification,
@@ -195,6 +212,7 @@ impl Default for SqpSettings {
             max_iter: 1000,
             tol: 1e-6,
             hessian: HessianMode::Exact,
+            globalization: Globalization::Funnel,
             convexification: Convexification::Augmented,
             augmentation_init: 1.0,
             augmentation_max: 1e4,
@@ -229,6 +247,7 @@ mod allowed {
     pub const POSITIVE_COUNT: &str = "an integer >= 1";
     pub const BOOL: &str = "true or false";
     pub const HESSIAN: &str = "\"exact\" or \"bfgs\"";
+    pub const GLOBALIZATION: &str = "\"funnel\" or \"merit\"";
     pub const CONVEXIFICATION: &str = "\"augmented\", \"inertia\" or \"gershgorin\"";
     pub const AUGMENTATION_MAX: &str = "a finite number >= augmentation_init";
     pub const UNIT_OPEN: &str = "a number in (0, 1)";
@@ -247,6 +266,7 @@ impl SqpSettings {
         "max_iter",
         "tol",
         "hessian",
+        "globalization",
         "convexification",
         "augmentation_init",
         "augmentation_max",
@@ -415,6 +435,13 @@ impl SqpSettings {
                     "exact" => HessianMode::Exact,
                     "bfgs" => HessianMode::Bfgs,
                     _ => return Err(invalid(name, &value, allowed::HESSIAN)),
+                }
+            }
+            "globalization" => {
+                next.globalization = match as_str(name, &value, allowed::GLOBALIZATION)? {
+                    "funnel" => Globalization::Funnel,
+                    "merit" => Globalization::Merit,
+                    _ => return Err(invalid(name, &value, allowed::GLOBALIZATION)),
                 }
             }
             "convexification" => {

@@ -11,6 +11,7 @@
 use crate::coo::CooPattern;
 use crate::error::SqpError;
 use crate::eval::Evaluator;
+use crate::funnel::{Funnel, Prediction, StepKind};
 use crate::hessian::HessianModel;
 use crate::kkt::{residuals, KktPoint, KktResiduals};
 use crate::layout::Layout;
@@ -18,7 +19,7 @@ use crate::line_search::Backtracking;
 use crate::merit::{linearized_violation, slope, violation, Penalty};
 use crate::qp::{constraint_matrix, QpOutcome, QpSubproblem};
 use crate::result::{IterationInfo, SolveStats, SqpResult, Status, TimeBreakdown};
-use crate::settings::SqpSettings;
+use crate::settings::{Globalization, SqpSettings};
 use rusttraj_transcription::Nlp;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -45,6 +46,37 @@ const RELAXED_TOL: f64 = 100.0;
 /// The merit slope computed from a QP solution is exact only up to about
 /// `QP_NOISE * qp_tol * (1 + |phi| + nu)` (duality gap and feasibility tolerances).
 const QP_NOISE: f64 = 10.0;
+
+/// The restoration phase ends once the violation has fallen below this fraction of its
+/// value at the start of the phase (IPOPT: 0.9). Measured with
+/// [`RESTORATION_MULTIPLIER_LIMIT`]: 0.5 solved one_obstacle from zero and
+/// two_obstacles_bounds from the linear guess in the fewest iterations; 0.9 took up to 5x
+/// more on two_obstacles_bounds, and without the multiplier limit only 0.1 solved
+/// one_obstacle from zero at large N.
+const RESTORATION_REDUCTION: f64 = 0.5;
+/// At an infeasible iterate, a regular QP whose multipliers exceed this in magnitude
+/// starts (or continues) the restoration phase: its linearisation is nearly degenerate.
+const RESTORATION_MULTIPLIER_LIMIT: f64 = 1e4;
+/// Weight `zeta` of the proximal term `zeta/2 |d|^2` of the restoration QP: it bounds the
+/// step where the linearisation is degenerate (1 gave steps too short to restore
+/// one_obstacle from zero).
+const RESTORATION_PROXIMAL: f64 = 1e-2;
+/// Factor by which `zeta` changes between restoration steps (Levenberg-Marquardt style):
+/// down after a full step whose actual reduction of the violation reaches
+/// [`RESTORATION_AGREEMENT`] of the predicted one, up after a shortened step or a failed QP.
+const RESTORATION_PROXIMAL_FACTOR: f64 = 10.0;
+/// See [`RESTORATION_PROXIMAL_FACTOR`].
+const RESTORATION_AGREEMENT: f64 = 0.5;
+/// Bounds of `zeta`.
+const RESTORATION_PROXIMAL_RANGE: (f64, f64) = (1e-8, 1e4);
+/// A restoration step whose linearised violation reduction is below this fraction of the
+/// violation means the iterate is a stationary point of the violation: infeasible if the
+/// constraints are violated by more than the tolerance.
+const RESTORATION_STATIONARY: f64 = 1e-4;
+/// A restoration step predicting less than this fraction of the violation counts as a
+/// stalled step (see [`STALL_ITERATIONS`]): near-stationary steps that do not reduce the
+/// violation end the solve as infeasible before the model decrease itself vanishes.
+const RESTORATION_NEAR_STATIONARY: f64 = 1e-3;
 
 /// An iteration callback: receives the progress report, returns false to stop the solve.
 pub type IterationCallback = Box<dyn FnMut(&IterationInfo) -> bool + Send>;
@@ -102,20 +134,34 @@ impl SqpSolver {
 
 /// What the QP stage of an iteration produced.
 enum Direction {
-    /// A descent direction for the merit function with the given slope bound; `allowance`
-    /// is nonzero if the predicted decrease is below the QP's accuracy. `stalled`: the
-    /// linearised violation cannot be reduced (elastic QP with the largest penalty), so if
-    /// the step is rejected the iterate is an infeasible stationary point.
+    /// A step predicting a decrease of the objective or the violation (for the merit
+    /// globalisation: a descent direction of the merit with slope bound `slope`);
+    /// `allowance` is nonzero if the predicted decrease is below the QP's accuracy.
+    /// `stalled`: the linearised violation cannot be reduced (elastic QP with the largest
+    /// penalty), so if the step is rejected the iterate is an infeasible stationary point.
     Step {
         slope: f64,
-        allowance: f64,
+        prediction: Prediction,
         elastic: bool,
         stalled: bool,
     },
     /// The QP failed or its step is unusable: regularise more and retry.
     Retry,
+    /// The linearised constraints are infeasible: the funnel globalisation enters its
+    /// restoration phase.
+    Restore,
     /// The iterate is an infeasible stationary point of the constraint violation.
     Infeasible,
+}
+
+/// The restoration phase of the funnel globalisation: minimising the l1 violation by
+/// proximal elastic QPs until the violation has been reduced.
+#[derive(Debug, Clone, Copy)]
+struct Restoration {
+    /// Violation at the start of the phase.
+    theta_entry: f64,
+    /// Current weight of the proximal term.
+    zeta: f64,
 }
 
 /// All state of one solve, allocated up front.
@@ -127,6 +173,9 @@ struct Run<'a, N: Nlp + ?Sized> {
     hessian: HessianModel,
     qp: QpSubproblem,
     penalty: Penalty,
+    funnel: Funnel,
+    /// The restoration phase, while it lasts.
+    restoration: Option<Restoration>,
     iterations: usize,
     /// Consecutive stalled steps and the violation when they began.
     stalled_iterations: usize,
@@ -219,6 +268,8 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             hessian,
             qp,
             penalty: Penalty::new(settings.penalty_init, settings.penalty_max),
+            funnel: Funnel::new(0.0, settings.armijo),
+            restoration: None,
             iterations: 0,
             stalled_iterations: 0,
             stall_theta: f64::INFINITY,
@@ -263,6 +314,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             None => return Status::NumericalFailure,
         }
         self.theta = violation(&self.layout, &self.g);
+        self.funnel = Funnel::new(self.theta, self.settings.armijo);
         if !self
             .eval
             .derivatives(&self.y, &mut self.grad, &mut self.jac_vals)
@@ -290,6 +342,10 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                 objective: self.f,
                 kkt,
                 penalty: self.penalty.nu(),
+                funnel_width: match self.settings.globalization {
+                    Globalization::Funnel => self.funnel.width(),
+                    Globalization::Merit => f64::INFINITY,
+                },
                 regularization: self.hessian.delta(),
                 augmentation: self.hessian.rho(),
                 step_length: self.step_length,
@@ -324,8 +380,11 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
 
     /// One accepted step, or the status ending the solve.
     fn major_iteration(&mut self) -> Result<(), Status> {
+        if self.restoration.is_some() {
+            return self.restoration_iteration();
+        }
         if let Some(values) = self.hessian.exact_values_mut() {
-            if !self.eval.hessian(&self.y, &self.lambda, values) {
+            if !self.eval.hessian(&self.y, 1.0, &self.lambda, values) {
                 return Err(Status::NumericalFailure);
             }
         }
@@ -340,19 +399,31 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                 break;
             }
             match self.direction(force_elastic) {
-                Direction::Retry => force_elastic = true,
+                Direction::Retry => {
+                    force_elastic = self.settings.globalization == Globalization::Merit
+                }
+                Direction::Restore => return self.enter_restoration(),
                 Direction::Infeasible => return Err(Status::Infeasible),
                 Direction::Step {
                     slope,
-                    allowance,
+                    prediction,
                     elastic,
                     stalled,
                 } => {
-                    if self.line_search(slope, allowance, elastic)? {
+                    let accepted = match self.settings.globalization {
+                        Globalization::Merit => {
+                            self.merit_line_search(slope, prediction.allowance, elastic)?
+                        }
+                        Globalization::Funnel => self.funnel_line_search(&prediction, elastic)?,
+                    };
+                    if accepted {
                         return self.track_stall(stalled);
                     }
                     if stalled {
                         return Err(Status::Infeasible);
+                    }
+                    if self.settings.globalization == Globalization::Funnel {
+                        return self.enter_restoration();
                     }
                     force_elastic = true;
                 }
@@ -361,9 +432,112 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         Err(Status::NumericalFailure)
     }
 
+    /// Starts the restoration phase at the current iterate and takes its first step.
+    fn enter_restoration(&mut self) -> Result<(), Status> {
+        self.restoration = Some(Restoration {
+            theta_entry: self.theta,
+            zeta: RESTORATION_PROXIMAL,
+        });
+        self.stalled_iterations = 0;
+        self.stall_theta = self.theta;
+        self.restoration_iteration()
+    }
+
+    /// One step of the restoration phase: the elastic QP of `min theta` with the proximal
+    /// term `zeta/2 |d|^2` as its only curvature (an l1 Gauss-Newton step: no multiplier
+    /// estimates, whose size near degenerate linearisations is what derails the regular
+    /// QPs), and a backtracking search for an Armijo decrease of `theta`. Ends the phase
+    /// once `theta` has fallen to [`RESTORATION_REDUCTION`] of its value at the start;
+    /// reports an infeasible problem at a stationary point of the violation.
+    fn restoration_iteration(&mut self) -> Result<(), Status> {
+        self.qp.set_jacobian(&self.jac_vals);
+        let Some(mut phase) = self.restoration else {
+            return Err(Status::NumericalFailure);
+        };
+        let (zeta_min, zeta_max) = RESTORATION_PROXIMAL_RANGE;
+        for attempt in 0..=self.settings.max_retries {
+            if attempt > 0 {
+                phase.zeta = (RESTORATION_PROXIMAL_FACTOR * phase.zeta).min(zeta_max);
+            }
+            self.restoration = Some(phase);
+            let p = self.qp.p_values_mut();
+            p.fill(0.0);
+            self.hessian.add_diagonal(p, phase.zeta);
+            self.layout.fill_rhs(&self.g, &self.y, self.qp.b_mut());
+            self.qp.linear_parts().2.fill(0.0);
+            if self.qp.solve_elastic(1.0) != QpOutcome::Solved {
+                continue;
+            }
+            self.d.copy_from_slice(self.qp.step());
+            self.jac.mul(&self.jac_vals, &self.d, &mut self.jd);
+            let pred_h = self.theta - linearized_violation(&self.layout, &self.g, &self.jd);
+            if pred_h <= RESTORATION_STATIONARY * self.theta {
+                if self.layout.max_violation(&self.g) > self.settings.tol {
+                    return Err(Status::Infeasible);
+                }
+                self.leave_restoration();
+                return Ok(());
+            }
+            self.z_rows.copy_from_slice(self.qp.duals());
+            self.s_rows.copy_from_slice(self.qp.slacks());
+            let start = Instant::now();
+            let nested = self.eval.elapsed + self.qp.elapsed;
+            let allowance = QP_NOISE * self.settings.qp_tol * (1.0 + self.theta);
+            let mut alpha = 1.0;
+            let accepted = loop {
+                self.trial(alpha, false);
+                if self.theta_trial.is_finite()
+                    && self.theta_trial
+                        <= self.theta - self.settings.armijo * alpha * pred_h + allowance
+                {
+                    break true;
+                }
+                alpha *= 0.5;
+                if alpha < self.settings.min_step {
+                    break false;
+                }
+            };
+            let inner = (self.eval.elapsed + self.qp.elapsed).saturating_sub(nested);
+            self.line_search_time += start.elapsed().saturating_sub(inner);
+            if accepted {
+                let near_stationary = pred_h <= RESTORATION_NEAR_STATIONARY * self.theta;
+                let agrees =
+                    alpha == 1.0 && self.theta - self.theta_trial >= RESTORATION_AGREEMENT * pred_h;
+                phase.zeta = if agrees {
+                    (phase.zeta / RESTORATION_PROXIMAL_FACTOR).max(zeta_min)
+                } else if alpha < 1.0 {
+                    (phase.zeta * RESTORATION_PROXIMAL_FACTOR).min(zeta_max)
+                } else {
+                    phase.zeta
+                };
+                self.restoration = Some(phase);
+                self.accept(alpha, false)?;
+                if self.theta <= RESTORATION_REDUCTION * phase.theta_entry {
+                    self.leave_restoration();
+                    return Ok(());
+                }
+                return self.track_stall(near_stationary);
+            }
+        }
+        Err(Status::NumericalFailure)
+    }
+
+    /// Ends the restoration phase: the funnel shrinks as after a violation step, and the
+    /// multipliers restart from zero (those from before the phase belong to QPs that were
+    /// infeasible or nearly so).
+    fn leave_restoration(&mut self) {
+        self.restoration = None;
+        self.stalled_iterations = 0;
+        self.stall_theta = self.theta;
+        self.funnel.accept(StepKind::Violation, self.theta);
+        self.lambda.fill(0.0);
+        self.z_lo.fill(0.0);
+        self.z_hi.fill(0.0);
+    }
+
     /// Counts consecutive accepted steps taken while the linearised violation could not be
-    /// reduced; once [`STALL_ITERATIONS`] of them pass without the violation falling by
-    /// [`STALL_PROGRESS`], the iterate is declared infeasible.
+    /// reduced (or restoration steps); once [`STALL_ITERATIONS`] of them pass without the
+    /// violation falling by [`STALL_PROGRESS`], the iterate is declared infeasible.
     fn track_stall(&mut self, stalled: bool) -> Result<(), Status> {
         if !stalled || self.theta <= (1.0 - STALL_PROGRESS) * self.stall_theta {
             self.stalled_iterations = 0;
@@ -384,6 +558,9 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         let elastic = force_elastic
             || match self.qp.solve() {
                 QpOutcome::Solved => false,
+                QpOutcome::Infeasible if self.settings.globalization == Globalization::Funnel => {
+                    return Direction::Restore
+                }
                 QpOutcome::Infeasible => true,
                 QpOutcome::Failed => return Direction::Retry,
             };
@@ -423,26 +600,59 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                 self.z_hi_qp.fill(0.0);
             }
         }
+        // Curvature of the unaugmented QP Hessian (N&W's sigma = 0 if not positive).
+        let dpd = (self.qp.curvature(&self.d)
+            - self
+                .hessian
+                .augmentation_curvature(self.qp.constraints().0, &self.d))
+        .max(0.0);
         if !elastic {
             let lambda_max = self.lambda_qp.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
-            // Curvature of the unaugmented QP Hessian (N&W's sigma = 0 if not positive).
-            let dpd = (self.qp.curvature(&self.d)
-                - self
-                    .hessian
-                    .augmentation_curvature(self.qp.constraints().0, &self.d))
-            .max(0.0);
+            if self.settings.globalization == Globalization::Funnel
+                && lambda_max > RESTORATION_MULTIPLIER_LIMIT
+                && self.layout.max_violation(&self.g) > self.settings.tol
+            {
+                // A barely feasible linearisation: its multipliers would derail the next
+                // Hessians (regularisation 1e16 and a stalled funnel were measured).
+                return Direction::Restore;
+            }
             self.penalty
                 .update(grad_d, dpd, self.theta - theta_lin, lambda_max);
         }
         let nu = self.penalty.nu();
         let slope = slope(grad_d, nu, self.theta, theta_lin);
-        let noise = QP_NOISE * self.settings.qp_tol * (1.0 + (self.f + nu * self.theta).abs() + nu);
-        if !slope.is_finite() || slope > noise {
-            return Direction::Retry;
+        let mut prediction = Prediction {
+            f: self.f,
+            theta: self.theta,
+            pred_f: -(grad_d + 0.5 * dpd),
+            grad_d,
+            pred_h: (self.theta - theta_lin).max(0.0),
+            allowance: 0.0,
+        };
+        match self.settings.globalization {
+            Globalization::Merit => {
+                let noise =
+                    QP_NOISE * self.settings.qp_tol * (1.0 + (self.f + nu * self.theta).abs() + nu);
+                if !slope.is_finite() || slope > noise {
+                    return Direction::Retry;
+                }
+                prediction.allowance = if slope > -noise { noise } else { 0.0 };
+            }
+            Globalization::Funnel => {
+                let noise = QP_NOISE * self.settings.qp_tol * (1.0 + self.f.abs() + self.theta);
+                if !(prediction.pred_f.is_finite() && prediction.pred_h.is_finite()) {
+                    return Direction::Retry;
+                }
+                self.funnel.update_sigma(&prediction);
+                prediction.allowance = noise;
+                if !self.funnel.is_useful(&prediction) {
+                    return Direction::Retry;
+                }
+            }
         }
         Direction::Step {
             slope: slope.min(0.0),
-            allowance: if slope > -noise { noise } else { 0.0 },
+            prediction,
             elastic,
             stalled,
         }
@@ -519,8 +729,60 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         self.hessian.augment_q(a, b, q);
     }
 
+    /// Backtracking along `d` until the funnel accepts a trial point (see
+    /// [`Funnel::test`]), with a second-order correction after the full step is rejected;
+    /// accepts the step on success.
+    fn funnel_line_search(&mut self, p: &Prediction, elastic: bool) -> Result<bool, Status> {
+        let start = Instant::now();
+        let nested = self.eval.elapsed + self.qp.elapsed;
+        let mut alpha = 1.0;
+        let mut soc_pending = self.settings.second_order_correction && !elastic;
+        let accepted = loop {
+            self.trial(alpha, false);
+            if let Some(kind) = self.funnel.test(p, alpha, self.f_trial, self.theta_trial) {
+                break Some((alpha, kind));
+            }
+            if soc_pending {
+                soc_pending = false;
+                if let Some(kind) = self.funnel_second_order_correction(p) {
+                    break Some((alpha, kind));
+                }
+            }
+            alpha *= 0.5;
+            if alpha < self.settings.min_step {
+                break None;
+            }
+        };
+        let inner = (self.eval.elapsed + self.qp.elapsed).saturating_sub(nested);
+        self.line_search_time += start.elapsed().saturating_sub(inner);
+        match accepted {
+            Some((alpha, kind)) => {
+                self.funnel.accept(kind, self.theta_trial);
+                self.accept(alpha, true).map(|_| true)
+            }
+            None => Ok(false),
+        }
+    }
+
+    /// The funnel's test of the second-order corrected point `y + d_soc` (see
+    /// [`Run::second_order_correction`]).
+    fn funnel_second_order_correction(&mut self, p: &Prediction) -> Option<StepKind> {
+        if !self.solve_correction() {
+            return None;
+        }
+        self.trial(1.0, true);
+        let kind = self.funnel.test(p, 1.0, self.f_trial, self.theta_trial)?;
+        self.d.copy_from_slice(&self.d_soc);
+        Some(kind)
+    }
+
     /// Backtracking on the merit function along `d`; accepts the step on success.
-    fn line_search(&mut self, slope: f64, allowance: f64, elastic: bool) -> Result<bool, Status> {
+    fn merit_line_search(
+        &mut self,
+        slope: f64,
+        allowance: f64,
+        elastic: bool,
+    ) -> Result<bool, Status> {
         let start = Instant::now();
         let nested = self.eval.elapsed + self.qp.elapsed;
         let nu = self.penalty.nu();
@@ -551,7 +813,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         let inner = (self.eval.elapsed + self.qp.elapsed).saturating_sub(nested);
         self.line_search_time += start.elapsed().saturating_sub(inner);
         match accepted {
-            Some(alpha) => self.accept(alpha).map(|_| true),
+            Some(alpha) => self.accept(alpha, true).map(|_| true),
             None => Ok(false),
         }
     }
@@ -578,14 +840,9 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
     /// trial point, `g(y + d) + J (d_soc - d)` linearised, and tests `y + d_soc`. On
     /// success the trial buffers hold the corrected point and `d` the corrected step.
     fn second_order_correction(&mut self, search: &Backtracking) -> bool {
-        for ((c, &gt), &jd) in self.c_soc.iter_mut().zip(&self.g_trial).zip(&self.jd) {
-            *c = gt - jd;
-        }
-        self.load_linearization(true);
-        if self.qp.solve() != QpOutcome::Solved {
+        if !self.solve_correction() {
             return false;
         }
-        self.d_soc.copy_from_slice(self.qp.step());
         let phi = self.trial(1.0, true);
         if search.accepts(phi) {
             self.d.copy_from_slice(&self.d_soc);
@@ -595,15 +852,30 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         }
     }
 
-    /// Moves to the trial point, steps the multipliers by `alpha`, evaluates the
-    /// derivatives there and updates the quasi-Newton matrix.
-    fn accept(&mut self, alpha: f64) -> Result<(), Status> {
+    /// Solves the second-order correction QP into `d_soc` (the trial buffers must hold the
+    /// full step's values); false if the QP failed.
+    fn solve_correction(&mut self) -> bool {
+        for ((c, &gt), &jd) in self.c_soc.iter_mut().zip(&self.g_trial).zip(&self.jd) {
+            *c = gt - jd;
+        }
+        self.load_linearization(true);
+        if self.qp.solve() != QpOutcome::Solved {
+            return false;
+        }
+        self.d_soc.copy_from_slice(self.qp.step());
+        true
+    }
+
+    /// Moves to the trial point, steps the multipliers by `alpha` (if `multipliers`),
+    /// evaluates the derivatives there and updates the quasi-Newton matrix.
+    fn accept(&mut self, alpha: f64, multipliers: bool) -> Result<(), Status> {
         std::mem::swap(&mut self.y, &mut self.y_trial);
         std::mem::swap(&mut self.g, &mut self.g_trial);
         self.f = self.f_trial;
         self.theta = self.theta_trial;
         self.step_length = alpha;
         self.hessian.update_working_set(&self.z_rows, &self.s_rows);
+        let weight = if multipliers { alpha } else { 0.0 };
         for (v, &t) in self
             .lambda
             .iter_mut()
@@ -616,7 +888,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                     .chain(&self.z_hi_qp),
             )
         {
-            *v += alpha * (t - *v);
+            *v += weight * (t - *v);
         }
         let quasi_newton = self.hessian.is_quasi_newton();
         if quasi_newton {
@@ -679,18 +951,28 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
 fn print_iteration(info: &IterationInfo) {
     if info.iteration.is_multiple_of(20) {
         println!(
-            "{:>5} {:>15} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
-            "iter", "objective", "inf_pr", "inf_du", "compl", "penalty", "rho", "delta", "alpha"
+            "{:>5} {:>15} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+            "iter",
+            "objective",
+            "inf_pr",
+            "inf_du",
+            "compl",
+            "penalty",
+            "funnel",
+            "rho",
+            "delta",
+            "alpha"
         );
     }
     println!(
-        "{:>5} {:>15.8e} {:>9.2e} {:>9.2e} {:>9.2e} {:>9.2e} {:>9.2e} {:>9.2e} {:>9.2e}",
+        "{:>5} {:>15.8e} {:>9.2e} {:>9.2e} {:>9.2e} {:>9.2e} {:>9.2e} {:>9.2e} {:>9.2e} {:>9.2e}",
         info.iteration,
         info.objective,
         info.kkt.primal_infeasibility,
         info.kkt.dual_infeasibility,
         info.kkt.complementarity,
         info.penalty,
+        info.funnel_width,
         info.augmentation,
         info.regularization,
         info.step_length

@@ -1,7 +1,8 @@
 //! Setting options by name, validation and error messages.
 
 use rusttraj_sqp::{
-    Convexification, HessianMode, OptionValue, SqpError, SqpSettings, SqpSolver, Status,
+    Convexification, Globalization, HessianMode, OptionValue, SqpError, SqpSettings, SqpSolver,
+    Status,
 };
 
 #[test]
@@ -11,6 +12,7 @@ fn defaults() {
     assert_eq!(s.tol, 1e-6);
     assert_eq!(s.hessian, HessianMode::Exact);
     assert_eq!(s.convexification, Convexification::Augmented);
+    assert_eq!(s.globalization, Globalization::Funnel);
     assert!(s.second_order_correction);
     assert!(s.validate().is_ok());
 }
@@ -21,6 +23,7 @@ fn options_are_set_by_name() {
     s.set_option("max_iter", 50.into()).unwrap();
     s.set_option("tol", 1e-8.into()).unwrap();
     s.set_option("hessian", "bfgs".into()).unwrap();
+    s.set_option("globalization", "merit".into()).unwrap();
     s.set_option("convexification", "gershgorin".into())
         .unwrap();
     s.set_option("second_order_correction", false.into())
@@ -32,6 +35,7 @@ fn options_are_set_by_name() {
     assert_eq!(s.max_iter, 50);
     assert_eq!(s.tol, 1e-8);
     assert_eq!(s.hessian, HessianMode::Bfgs);
+    assert_eq!(s.globalization, Globalization::Merit);
     assert_eq!(s.convexification, Convexification::Gershgorin);
     assert!(!s.second_order_correction);
     assert_eq!(s.penalty_init, 10.0);
@@ -61,8 +65,9 @@ fn unknown_option_lists_the_allowed_names() {
 #[test]
 fn invalid_values_name_the_option_and_the_allowed_values() {
     let mut s = SqpSettings::default();
-    let cases: [(&str, OptionValue, &str); 7] = [
+    let cases: [(&str, OptionValue, &str); 8] = [
         ("hessian", "newton".into(), "\"exact\" or \"bfgs\""),
+        ("globalization", "filter".into(), "\"funnel\" or \"merit\""),
         (
             "convexification",
             1.into(),

@@ -1,7 +1,7 @@
 //! The Maratos example (Nocedal & Wright, Example 15.4): full SQP steps from points on the
 //! constraint increase the l1 merit function; the second-order correction restores them.
 
-use rusttraj_sqp::{SqpResult, SqpSettings, SqpSolver, Status};
+use rusttraj_sqp::{Globalization, SqpResult, SqpSettings, SqpSolver, Status};
 use rusttraj_transcription::Nlp;
 
 /// `min 2 (x1^2 + x2^2 - 1) - x1 s.t. x1^2 + x2^2 = 1`: solution (1, 0), `lambda = -3/2`.
@@ -66,8 +66,9 @@ impl Nlp for Maratos {
     }
 }
 
-fn solve(soc: bool, theta: f64) -> (SqpResult, Vec<f64>) {
+fn solve(globalization: Globalization, soc: bool, theta: f64) -> (SqpResult, Vec<f64>) {
     let settings = SqpSettings {
+        globalization,
         second_order_correction: soc,
         tol: 1e-10,
         ..SqpSettings::default()
@@ -88,26 +89,35 @@ fn solve(soc: bool, theta: f64) -> (SqpResult, Vec<f64>) {
 
 #[test]
 fn second_order_correction_keeps_full_steps() {
-    for theta in [0.3, 0.8] {
-        let (with, steps_with) = solve(true, theta);
-        let (without, steps_without) = solve(false, theta);
-        for r in [&with, &without] {
-            assert_eq!(r.status, Status::Solved, "{r:?}");
-            assert!(
-                (r.y[0] - 1.0).abs() <= 1e-8 && r.y[1].abs() <= 1e-8,
-                "{:?}",
-                r.y
+    for globalization in [Globalization::Merit, Globalization::Funnel] {
+        for theta in [0.3, 0.8] {
+            let (with, steps_with) = solve(globalization, true, theta);
+            let (without, steps_without) = solve(globalization, false, theta);
+            for r in [&with, &without] {
+                assert_eq!(r.status, Status::Solved, "{r:?}");
+                assert!(
+                    (r.y[0] - 1.0).abs() <= 1e-8 && r.y[1].abs() <= 1e-8,
+                    "{:?}",
+                    r.y
+                );
+                assert!((r.lambda[0] + 1.5).abs() <= 1e-8, "{:?}", r.lambda);
+            }
+            println!(
+                "{globalization:?} theta {theta}: {} iterations with SOC (steps {steps_with:?}), {} without ({steps_without:?})",
+                with.stats.iterations, without.stats.iterations
             );
-            assert!((r.lambda[0] + 1.5).abs() <= 1e-8, "{:?}", r.lambda);
+            // Fewer shortened steps, and none in the tail.
+            let short = |steps: &[f64]| steps[1..].iter().filter(|&&a| a < 1.0).count();
+            assert!(steps_with[steps_with.len() - 3..].iter().all(|&a| a == 1.0));
+            if globalization == Globalization::Merit {
+                assert!(with.stats.iterations < without.stats.iterations);
+                assert!(short(&steps_with) < short(&steps_without));
+            } else {
+                // The funnel accepts a violation increase inside its bound, so the full step
+                // is often accepted without the correction: the correction must not hurt.
+                assert!(with.stats.iterations <= without.stats.iterations);
+                assert!(short(&steps_with) <= short(&steps_without));
+            }
         }
-        println!(
-            "theta {theta}: {} iterations with SOC (steps {steps_with:?}), {} without ({steps_without:?})",
-            with.stats.iterations, without.stats.iterations
-        );
-        assert!(with.stats.iterations < without.stats.iterations);
-        // Fewer shortened steps, and none in the tail.
-        let short = |steps: &[f64]| steps[1..].iter().filter(|&&a| a < 1.0).count();
-        assert!(short(&steps_with) < short(&steps_without));
-        assert!(steps_with[steps_with.len() - 3..].iter().all(|&a| a == 1.0));
     }
 }

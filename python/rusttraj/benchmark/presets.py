@@ -16,9 +16,9 @@ Experiment names, kinds and what the report makes of them:
 Repeats: the timing experiments (goto, time_*, quadrotor, slalom_xy) take the median of
 3 solves after a warm-up; the N sweep and the init table 1 (their figures are trends over
 N, and a failed warm-up is never repeated anyway). Every solve has a time limit (a solve
-over it is recorded as a failure with status "time_limit"): in the N sweep 5 s for the
-SQP, whose failures from the zero guess would otherwise dominate the study's wall time
-(about 15 minutes on 2 cores), 60 s for IPOPT; 20-120 s elsewhere.
+over it is recorded as a failure with status "time_limit"): 60 s for both solvers in the N
+sweep, so that a slow solve shows as a slow point on the figure rather than as a missing
+one; 20-120 s elsewhere.
 """
 
 from __future__ import annotations
@@ -81,7 +81,7 @@ def paper() -> Spec:
                 solvers=BOTH_SOLVERS,
                 repeats=1,
                 accuracy=True,
-                time_limit={"ipopt": 60.0, "sqp": 5.0},
+                time_limit=60.0,
             ),
             Experiment(
                 name="two_obstacles_init",
