@@ -6,8 +6,9 @@
 //!   augmented-Lagrangian term on the working set (default), an adaptive `delta I` or a
 //!   Gershgorin shift, or a dense damped BFGS matrix;
 //!   the Clarabel problem is built once and updated in place every iteration;
-//! - an l1 exact-penalty merit line search with second-order correction, and an elastic
-//!   (l1-relaxed) QP when the linearised constraints are infeasible;
+//! - a funnel line search with second-order correction and a restoration phase (proximal
+//!   elastic QPs minimising the l1 violation) when the linearised constraints are
+//!   infeasible, or an l1 exact-penalty merit line search with an elastic QP;
 //! - IPOPT-style scaled KKT termination.
 //!
 //! ```no_run

@@ -170,7 +170,9 @@ pub struct SqpSettings {
     /// Largest penalty parameter (also the elastic QP's penalty when measuring the
     /// achievable reduction of the constraint violation), >= `penalty_init`. Default 1e8.
     pub penalty_max: f64,
-    /// Penalty above which an elastic step's multipliers are discarded (set to zero), > 0.
+    /// Penalty above which an elastic step's multipliers are discarded (set to zero), > 0;
+    /// used by [`Globalization::Merit`] only (the funnel's restoration phase has no
+    /// elastic multipliers).
     /// Elastic duals are bounded by the penalty, not by the problem; once the penalty has
     /// grown far past the multipliers of a regular QP they only inflate the next Hessian
     /// (measured: regularisation ~1e10 and steps that crawl for hundreds of iterations on

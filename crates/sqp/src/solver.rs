@@ -1,12 +1,19 @@
 //! The SQP major-iteration loop.
 //!
 //! Each iteration: evaluate the Lagrangian Hessian at `(y, lambda)` and convexify it (or use
-//! BFGS), update the QP values in place, solve it with Clarabel (falling back to the
-//! elastic QP when the linearisation is infeasible), update the l1 penalty, and backtrack on
-//! the l1 merit function, trying a second-order correction when the full step is rejected.
-//! A QP failure, a non-descent step or a failed line search increases the regularisation
-//! and re-solves with the elastic QP (the linearisation may be satisfiable only by a step
-//! the merit function rejects), up to [`SqpSettings::max_retries`] times.
+//! BFGS), update the QP values in place and solve it (warm-started, Clarabel as fallback),
+//! then backtrack along the step until the globalisation accepts a trial point, trying a
+//! second-order correction when the full step is rejected.
+//! - Funnel (default): the funnel test decides (see `funnel.rs`). An infeasible QP, one with
+//!   huge multipliers at an infeasible point, or a failed line search starts the
+//!   restoration phase: l1 Gauss-Newton steps (proximal elastic QPs) with a
+//!   Levenberg-Marquardt weight, until the violation has halved; a stationary point of the
+//!   violation ends the solve as infeasible.
+//! - Merit: the l1 penalty is updated and the merit function decides; an infeasible QP is
+//!   replaced by the elastic QP (Byrd-Nocedal-Waltz steering of its penalty).
+//!
+//! A QP failure or an unusable step increases the regularisation and re-solves (the merit
+//! globalisation with the elastic QP), up to [`SqpSettings::max_retries`] times.
 
 use crate::coo::CooPattern;
 use crate::error::SqpError;

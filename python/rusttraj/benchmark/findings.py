@@ -58,6 +58,14 @@ def _solver_pairs(runs: list[dict[str, Any]]) -> list[tuple[dict, dict]]:
     ]
 
 
+# Why this SQP need not be slower than IPOPT, unlike the paper's SNOPT.
+SQP_DIFFERS = (
+    "this SQP is not the paper's SNOPT: it uses the exact Hessian (convexified on the "
+    "working set) and sparse QPs warm-started on the predicted active set, so its "
+    "iterations are Newton steps that cost one sparse factorisation each"
+)
+
+
 def ipopt_faster(store: Store) -> Finding:
     """IPOPT is faster than the SQP, and the gap grows with N (the N sweep; the other
     experiments as further evidence)."""
@@ -101,6 +109,8 @@ def ipopt_faster(store: Store) -> Finding:
         f"{min(ratios):.2f}-{max(ratios):.2f})"
     )
     share = faster / len(pairs)
+    if share < 0.8:
+        evidence += f"; {SQP_DIFFERS}"
     if len(set(ns)) < 3 or max(ns) < 3 * min(ns):
         evidence += f"; growth with N not testable: both converged only for N = {min(ns)}-{max(ns)}; {counts}."
         return Finding(claim, PARTLY if share >= 0.8 else NOT_REPRODUCED, evidence)
