@@ -72,12 +72,20 @@ def test_bad_sqp_options_name_the_option(options, words):
 
 
 def test_ctrl_c_stops_the_solve_with_status_interrupted():
-    # The quadrotor from the zero guess takes the SQP hundreds of iterations.
-    prob = rt.tasks.quadrotor()
+    # With the merit globalisation, one_obstacle from the zero guess runs for hundreds of
+    # iterations without converging (the failure the funnel default removes).
+    prob = rt.tasks.ballbot("one_obstacle")
     timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
     timer.start()
     try:
-        sol = rt.solve(prob, scheme="hermite_simpson", nodes=50, solver="sqp", init="zero")
+        sol = rt.solve(
+            prob,
+            scheme="hermite_simpson",
+            nodes=100,
+            solver="sqp",
+            init="zero",
+            options={"globalization": "merit", "max_wall_time": 60.0},
+        )
     finally:
         timer.cancel()
     assert sol.status == "interrupted" and not sol.success
