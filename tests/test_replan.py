@@ -163,7 +163,7 @@ def test_bench_replan_prints_the_cold_warm_table(capsys):
         assert line.split("|")[5].strip() == "2/2", line
 
 
-def test_closed_loop_replans_around_a_moved_obstacle():
+def test_closed_loop_replans_around_a_moved_obstacle(tmp_path):
     task = rt.tasks.ballbot("one_obstacle")
     cx, cy, rho = task.obstacles[0]
     moved_obstacle = (cx + 0.1, cy, rho)  # 10 cm towards the planned path, seen at t = 1 s
@@ -189,5 +189,12 @@ def test_closed_loop_replans_around_a_moved_obstacle():
     # The plan made once, tracked by TVLQR, runs 10 cm into the moved obstacle's margin.
     once = rt.simulate(plan, rt.tvlqr(plan), samples=len(sim.t))
     assert once.ok and clearance(once) < keep_out - 0.05
+    assert [t for t, _ in sim.plans] == pytest.approx([0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0])
+    assert sim.plans[0][1] is plan
     with pytest.raises(ValueError, match="controller"):
         rt.simulate(plan, rt.tvlqr(plan), replanner=planner)
+    fig = rt.plot.replans(sim, path=tmp_path / "replans.png")
+    assert (tmp_path / "replans.png").stat().st_size > 0
+    assert len(fig.axes[0].lines) == len(sim.plans) + 2  # plans, executed path, goal
+    with pytest.raises(ValueError, match="replanner"):
+        rt.plot.replans(once)

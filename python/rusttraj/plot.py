@@ -186,6 +186,46 @@ def path(sol: Any, sim: Any = None, path: str | Path | None = None) -> Figure:
     return _save(fig, path)
 
 
+def replans(sim: Any, path: str | Path | None = None) -> Figure:
+    """Top view (x, y) of a simulation that replanned (`rt.simulate(..., replanner=...)`):
+    each plan from the time it was made (coloured by that time), the executed path, the
+    first plan's obstacles (dashed) and the last plan's (filled)."""
+    if not sim.plans:
+        raise ValueError("sim: expected a simulation with a replanner (it has no plans)")
+    model = sim.plans[0][1].problem.model
+    if not model.has_position:
+        raise ValueError("sim: the model has no planar position to draw")
+    from matplotlib import colormaps
+    from matplotlib.patches import Circle
+
+    fig = _figure(figsize=(6.5, 6.5), layout="constrained")
+    ax = fig.subplots()
+    first, last = sim.plans[0][1].problem, sim.plans[-1][1].problem
+    for k, (cx, cy, rho) in enumerate(first.obstacles):
+        label = "obstacle at the start" if k == 0 else None
+        ax.add_patch(Circle((cx, cy), rho, fill=False, ls="--", color="0.5", label=label))
+    for k, (cx, cy, rho) in enumerate(last.obstacles):
+        label = "obstacle at the last replan" if k == 0 else None
+        ax.add_patch(Circle((cx, cy), rho, color="0.6", alpha=0.6, label=label))
+    cmap = colormaps["viridis"]
+    t_last = max(sim.plans[-1][0], 1e-12)
+    for k, (t0, plan) in enumerate(sim.plans):
+        _, x, _ = _fine(plan)
+        p = model.position(x)
+        label = "plans (colour: time made)" if k == 0 else None
+        ax.plot(p[:, 0], p[:, 1], lw=1, color=cmap(t0 / t_last), alpha=0.8, label=label)
+    ok = np.all(np.isfinite(sim.position), axis=1)
+    ax.plot(sim.position[ok, 0], sim.position[ok, 1], "k", lw=2, label=f"executed ({sim.status})")
+    ax.plot(*model.position(first.x_goal), "r*", ms=12, label="goal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"Replanning: {len(sim.plans)} plans, {first.name}", fontsize=10)
+    return _save(fig, path)
+
+
 def _path3d(sol: Any, x: np.ndarray, runs: list[tuple[str, Any]]) -> Figure:
     import mpl_toolkits.mplot3d  # noqa: F401  (registers the 3d projection)
 

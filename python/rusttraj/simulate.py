@@ -35,7 +35,8 @@ class Simulation:
     """A simulated run: samples `t (K,)`, `x (K, nx)`, the applied (feedforward + feedback)
     input `u (K, nu)` (an input disturbance, which acts on the plant, is not included), and
     the plan `x_plan, u_plan` at the same times (with replanning: the plan in force at each
-    time; `replans` then holds one `ReplanStep` per replan). `status` is "ok", "diverged" (tilt over
+    time; `replans` then holds one `ReplanStep` per replan, and `plans` the plan tracked in
+    each window with the window's start time). `status` is "ok", "diverged" (tilt over
     `FALL_ANGLE` or deviation over `max_deviation`), "failed" (the integrator could not
     continue, e.g. non-finite f) or "controller_failed" (the controller's Riccati sweep had
     failed; nothing is simulated). Samples after `failure_time` are NaN, and `x_end`,
@@ -63,6 +64,7 @@ class Simulation:
     nfev: int = 0
     closed_loop: bool = True
     replans: list[Any] = field(default_factory=list)
+    plans: list[tuple[float, Any]] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -416,6 +418,7 @@ def _simulate_replanning(
         nfev=sum(w.nfev for _, w, _ in pieces),
         closed_loop=True,
         replans=list(replanner.history[first:]),
+        plans=[(offset, plan) for offset, _, plan in pieces],
     )
 
 
