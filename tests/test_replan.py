@@ -198,3 +198,26 @@ def test_closed_loop_replans_around_a_moved_obstacle(tmp_path):
     assert len(fig.axes[0].lines) == len(sim.plans) + 2  # plans, executed path, goal
     with pytest.raises(ValueError, match="replanner"):
         rt.plot.replans(once)
+
+
+def test_closed_loop_replans_after_a_push_on_a_mismatched_model():
+    task = rt.tasks.ballbot("one_obstacle")
+    params = task.model.params
+    plant = rt.Ballbot(params={"m_t": 1.05 * params["m_t"], "l": 1.04 * params["l"]})
+    roll_rate = task.model.state_names.index("dphi_r")
+
+    def push(t):  # 0.2 rad/s added to the roll rate over 0.1 s
+        d = np.zeros(task.model.nx)
+        d[roll_rate] = 2.0 if 1.0 <= t < 1.1 else 0.0
+        return d
+
+    planner = rt.Replanner(task, nodes=30, solver="sqp")
+    plan = planner.replan(0.0, task.x_init)
+    sim = rt.simulate(
+        plan, replanner=planner, replan_every=0.5, disturbance={"state": push}, model=plant
+    )
+    once = rt.simulate(plan, rt.tvlqr(plan), disturbance={"state": push}, model=plant)
+    assert sim.ok and once.ok and all(r.warm_start == "primal" for r in sim.replans)
+    # The plan made once ends off the goal (TVLQR holds the plan's end against the wrong
+    # model); replanning from the measured state steers back to the goal.
+    assert sim.final_position_error < 0.5 * once.final_position_error
