@@ -8,6 +8,7 @@ import tomllib
 
 import pytest
 
+import rusttraj as rt
 from rusttraj import cli
 from rusttraj.benchmark import SpecError, Store, load_spec, presets, run_study
 from rusttraj.benchmark.spec import parse_spec
@@ -219,11 +220,35 @@ def test_peers_casadi_matches_rusttraj():
     pytest.importorskip("casadi")
     from rusttraj.benchmark import peers
 
-    (row,) = peers.compare(["goto"], scheme="trapezoidal", nodes=10, repeats=1)
-    assert row["dynamics_error"] < 1e-12
-    assert row["casadi_success"] and row["ipopt_success"]
-    assert row["casadi_objective"] == pytest.approx(row["ipopt_objective"], rel=1e-6)
-    assert "CasADi IPOPT" in peers.format_table([row])
+    rows = peers.compare(
+        ["goto", "quadrotor/cylinder"],
+        schemes=("trapezoidal",),
+        nodes=10,
+        quadrotor_nodes=15,
+        repeats=1,
+        solvers=("ipopt",),
+    )
+    assert [(r["task"], r["nodes"], r["init"]) for r in rows] == [
+        ("goto", 10, "linear"),
+        ("quadrotor/cylinder", 15, "zero"),
+    ]
+    for row in rows:
+        assert row["casadi_success"] and row["ipopt_success"], row
+        assert row["casadi_objective"] == pytest.approx(row["ipopt_objective"], rel=1e-6)
+        assert 0.0 < row["ipopt_callbacks"] < 1.0
+    assert "CasADi IPOPT" in peers.format_table(rows)
+
+
+def test_peers_casadi_dynamics_match_rusttraj():
+    pytest.importorskip("casadi")
+    from rusttraj.benchmark import peers
+    from rusttraj.benchmark.casadi_nlp import ballbot_dynamics, quadrotor_dynamics
+
+    for make, model in ((ballbot_dynamics, rt.Ballbot()), (quadrotor_dynamics, rt.Quadrotor())):
+        assert peers.verify_dynamics(make(model.params), model) < 1e-12
+    wrong = dict(rt.Quadrotor().params, m=0.6)
+    with pytest.raises(RuntimeError, match="differ"):
+        peers.verify_dynamics(quadrotor_dynamics(wrong), rt.Quadrotor())
 
 
 def test_spec_format_example_parses():

@@ -54,14 +54,14 @@ def test_two_obstacles_from_linear_is_the_slalom(solved):
 def test_timings_add_up(solved):
     sol = solved["goto"]
     assert set(sol.timings) == {
-        "objective",
-        "gradient",
-        "constraints",
-        "jacobian",
+        "evaluation",
         "hessian",
+        "ipopt_callback_overhead",
         "ipopt_internal",
     }
     assert sum(sol.timings.values()) == pytest.approx(sol.solve_time, rel=1e-9)
+    # IPOPT's timing statistics were found and parsed: cyipopt's wrapping costs something
+    assert sol.timings["ipopt_callback_overhead"] > 0.0
 
 
 def test_incremental_init_from_previous_task(solved):
@@ -201,3 +201,26 @@ def test_quadrotor_n75_matches_the_reference_optimum_of_its_side(scheme):
     assert sol.success
     side = "x-first" if np.mean(sol.x[:, 0] - sol.x[:, 1]) > 0 else "y-first"
     assert sol.objective == pytest.approx(QUADROTOR_REF[(scheme, 75)][side], rel=1e-6)
+
+
+@pytest.mark.parametrize("scheme", ["euler", "trapezoidal", "hermite_simpson"])
+def test_one_call_evaluation_equals_the_separate_calls(scheme):
+    tr = rt.tasks.ballbot("two_obstacles").transcribe(scheme, 60)
+    y = np.asarray(tr.initial_guess("linear")) + np.random.default_rng(1).normal(
+        scale=0.1, size=tr.n
+    )
+    grad, g = np.zeros(tr.n), np.zeros(tr.m)
+    jac = np.zeros(len(tr.jacobian_structure()[0]))
+    f = tr.evaluate(y, grad, g, jac)
+    # a fresh transcription, so nothing is reused from the call above
+    ref = rt.tasks.ballbot("two_obstacles").transcribe(scheme, 60)
+    grad_ref, g_ref, jac_ref = np.zeros_like(grad), np.zeros_like(g), np.zeros_like(jac)
+    ref.gradient(y, grad_ref)
+    ref.constraints(y, g_ref)
+    ref.jacobian_values(y, jac_ref)
+    assert f == ref.objective(y)
+    np.testing.assert_array_equal(grad, grad_ref)
+    np.testing.assert_array_equal(g, g_ref)
+    np.testing.assert_array_equal(jac, jac_ref)
+    with pytest.raises(ValueError, match=r"jac: expected shape"):
+        tr.evaluate(y, grad, g, jac[:-1])

@@ -59,6 +59,7 @@ def _stabilise_and_plot(sol: object, out_dir: str) -> None:
 # What `rusttraj solve --verbose` sets per solver.
 VERBOSE_OPTIONS: dict[str, dict[str, object]] = {
     "ipopt": {"print_level": 5},
+    "ipopt_native": {"print_level": 5},
     "sqp": {"verbose": True},
 }
 
@@ -217,7 +218,12 @@ def _bench_peers(args: argparse.Namespace) -> int:
     if not peers.available():
         return _fail(peers.INSTALL_HINT)
     rows = peers.compare(
-        tasks=args.tasks, scheme=args.scheme, nodes=args.nodes, repeats=args.repeats
+        tasks=args.tasks,
+        schemes=tuple(args.schemes),
+        nodes=args.nodes,
+        quadrotor_nodes=args.quadrotor_nodes,
+        repeats=args.repeats,
+        solvers=tuple(args.solvers),
     )
     print(peers.format_table(rows))
     return 0 if all(r["same_objective"] for r in rows) else 1
@@ -295,7 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--scheme", default="hermite_simpson", choices=["euler", "trapezoidal", "hermite_simpson"]
     )
     solve.add_argument("--nodes", type=int, default=100)
-    solve.add_argument("--solver", default="ipopt", choices=["ipopt", "sqp"])
+    solve.add_argument("--solver", default="ipopt", choices=["ipopt", "ipopt_native", "sqp"])
     solve.add_argument("--init", default="linear", choices=["zero", "linear"])
     solve.add_argument("--tol", type=float, default=1e-6)
     solve.add_argument(
@@ -378,15 +384,29 @@ def build_parser() -> argparse.ArgumentParser:
     replan.add_argument("--seed", type=int, default=0)
     replan.set_defaults(func=_bench_replan)
     peers = bench_sub.add_parser(
-        "peers", help="the same ballbot NLP in CasADi vs rusttraj (needs rusttraj[peers])"
+        "peers", help="the same NLPs in CasADi vs rusttraj (needs rusttraj[peers])"
     )
     peers.add_argument(
-        "--tasks", nargs="+", default=["goto", "one_obstacle", "two_obstacles"], metavar="TASK"
+        "--tasks",
+        nargs="+",
+        default=["goto", "one_obstacle", "two_obstacles", "quadrotor/cylinder"],
+        metavar="TASK",
+        help="ballbot tasks (from the linear guess) or robot/task (the quadrotor from zero)",
     )
     peers.add_argument(
-        "--scheme", default="hermite_simpson", choices=["euler", "trapezoidal", "hermite_simpson"]
+        "--schemes",
+        nargs="+",
+        default=["hermite_simpson", "trapezoidal"],
+        choices=["euler", "trapezoidal", "hermite_simpson"],
     )
-    peers.add_argument("--nodes", type=int, default=100)
+    peers.add_argument("--nodes", type=int, default=100, help="ballbot nodes")
+    peers.add_argument("--quadrotor-nodes", type=int, default=50)
+    peers.add_argument(
+        "--solvers",
+        nargs="+",
+        default=["ipopt", "ipopt_native", "sqp"],
+        choices=["ipopt", "ipopt_native", "sqp"],
+    )
     peers.add_argument("--repeats", type=_positive, default=3)
     peers.set_defaults(func=_bench_peers)
     user = bench_sub.add_parser(

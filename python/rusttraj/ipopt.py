@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import os
+import re
 import signal
 import sys
 import tempfile
@@ -42,52 +43,64 @@ STATUS_NAMES = {
 }
 
 
+def default_settings(tol: float, max_iter: int) -> dict[str, Any]:
+    """rusttraj's IPOPT options before the user's: exact Hessian, MUMPS, `tol` for both the
+    overall and the constraint tolerance, no acceptable-level termination, quiet."""
+    return {
+        "tol": tol,
+        "constr_viol_tol": tol,
+        "acceptable_iter": 0,
+        "max_iter": max_iter,
+        "hessian_approximation": "exact",
+        "linear_solver": "mumps",
+        "print_level": 0,
+        "sb": "yes",
+    }
+
+
 class _Callbacks:
-    """The cyipopt problem object: forwards to the Rust NLP and times every callback."""
+    """The cyipopt problem object. At each new point one Rust call fills the objective,
+    its gradient, the constraints and the Jacobian, which the other callbacks at that point
+    return as they are; every Rust call is timed."""
 
     def __init__(self, tr: Any) -> None:
         self.tr = tr
+        self.point = np.full(tr.n, np.nan)
+        self.f = 0.0
         self.grad = np.zeros(tr.n)
         self.g = np.zeros(tr.m)
         self.jac_rows, self.jac_cols = tr.jacobian_structure()
         self.hess_rows, self.hess_cols = tr.hessian_structure()
         self.jac = np.zeros(len(self.jac_rows))
         self.hess = np.zeros(len(self.hess_rows))
-        self.times = {
-            "objective": 0.0,
-            "gradient": 0.0,
-            "constraints": 0.0,
-            "jacobian": 0.0,
-            "hessian": 0.0,
-        }
+        self.times = {"evaluation": 0.0, "hessian": 0.0}
         self.iterations = 0
         self.interrupted = False
 
+    def _at(self, y: np.ndarray) -> None:
+        if not np.array_equal(y, self.point):
+            t0 = time.perf_counter()
+            self.f = self.tr.evaluate(y, self.grad, self.g, self.jac)
+            self.point[:] = y
+            self.times["evaluation"] += time.perf_counter() - t0
+
     def objective(self, y: np.ndarray) -> float:
-        t0 = time.perf_counter()
-        v = self.tr.objective(y)
-        self.times["objective"] += time.perf_counter() - t0
-        return v
+        self._at(y)
+        return self.f
 
     def gradient(self, y: np.ndarray) -> np.ndarray:
-        t0 = time.perf_counter()
-        self.tr.gradient(y, self.grad)
-        self.times["gradient"] += time.perf_counter() - t0
+        self._at(y)
         return self.grad
 
     def constraints(self, y: np.ndarray) -> np.ndarray:
-        t0 = time.perf_counter()
-        self.tr.constraints(y, self.g)
-        self.times["constraints"] += time.perf_counter() - t0
+        self._at(y)
         return self.g
 
     def jacobianstructure(self) -> tuple[np.ndarray, np.ndarray]:
         return self.jac_rows, self.jac_cols
 
     def jacobian(self, y: np.ndarray) -> np.ndarray:
-        t0 = time.perf_counter()
-        self.tr.jacobian_values(y, self.jac)
-        self.times["jacobian"] += time.perf_counter() - t0
+        self._at(y)
         return self.jac
 
     def hessianstructure(self) -> tuple[np.ndarray, np.ndarray]:
@@ -102,6 +115,19 @@ class _Callbacks:
     def intermediate(self, alg_mod: int, iter_count: int, *args: Any) -> bool:
         self.iterations = iter_count
         return not self.interrupted
+
+
+_FUNCTION_EVALUATIONS = re.compile(r"^Function Evaluations\.*:.*wall:\s*([0-9.eE+-]+)", re.M)
+
+
+def _function_evaluation_wall(path: str) -> float | None:
+    """IPOPT's own wall time in the NLP callbacks, from its timing statistics in `path`."""
+    try:
+        with open(path) as fh:
+            found = _FUNCTION_EVALUATIONS.search(fh.read())
+    except OSError:
+        return None
+    return float(found.group(1)) if found else None
 
 
 @contextlib.contextmanager
@@ -252,34 +278,44 @@ def solve_ipopt(
     y_lo, y_hi = tr.variable_bounds()
     g_lo, g_hi = tr.constraint_bounds()
     nlp = cyipopt.Problem(n=tr.n, m=tr.m, problem_obj=cb, lb=y_lo, ub=y_hi, cl=g_lo, cu=g_hi)
-    settings: dict[str, Any] = {
-        "tol": tol,
-        "constr_viol_tol": tol,
-        "acceptable_iter": 0,
-        "max_iter": max_iter,
-        "hessian_approximation": "exact",
-        "linear_solver": "mumps",
-        "print_level": 0,
-        "sb": "yes",
-    }
+    settings = default_settings(tol, max_iter)
     if duals is not None:
         settings.update(warm_start_options(tol))
     settings.update(options)
-    _set_options(nlp, settings)
-    start = np.asarray(y0, dtype=np.float64).copy()
-    t0 = time.perf_counter()
-    with _ctrl_c_stops(cb):
-        if duals is None:
-            y, info = nlp.solve(start)
-        else:
-            lam, zl, zu = (np.asarray(d, dtype=np.float64).copy() for d in duals)
-            y, info = nlp.solve(start, lagrange=lam, zl=zl, zu=zu)
-    wall = time.perf_counter() - t0
+    # IPOPT's timing statistics give the wall time of its callbacks, cyipopt's wrapping
+    # included; the user's own output file, if any, is left alone.
+    stats_file = None
+    if "output_file" not in options:
+        fd, stats_file = tempfile.mkstemp(prefix="rusttraj-ipopt-", suffix=".txt")
+        os.close(fd)
+        settings.update(output_file=stats_file, file_print_level=3, print_timing_statistics="yes")
+    try:
+        _set_options(nlp, settings)
+        start = np.asarray(y0, dtype=np.float64).copy()
+        t0 = time.perf_counter()
+        with _ctrl_c_stops(cb):
+            if duals is None:
+                y, info = nlp.solve(start)
+            else:
+                lam, zl, zu = (np.asarray(d, dtype=np.float64).copy() for d in duals)
+                y, info = nlp.solve(start, lagrange=lam, zl=zl, zu=zu)
+        wall = time.perf_counter() - t0
+        in_callbacks = _function_evaluation_wall(stats_file) if stats_file else None
+    finally:
+        if stats_file is not None:
+            os.unlink(stats_file)
     status = int(info["status"])
     if status == -12:
         raise ValueError(f"options: IPOPT rejected an option ({info['status_msg']!r})")
     callbacks = sum(cb.times.values())
-    timings = {**cb.times, "ipopt_internal": max(wall - callbacks, 0.0)}
+    # What IPOPT spent in its callbacks beyond our Rust calls is cyipopt's wrapping.
+    outside = max(wall - callbacks, 0.0)
+    overhead = min(max((in_callbacks or callbacks) - callbacks, 0.0), outside)
+    timings = {
+        **cb.times,
+        "ipopt_callback_overhead": overhead,
+        "ipopt_internal": outside - overhead,
+    }
     name = STATUS_NAMES.get(status, f"status_{status}")
     if cb.interrupted and status == 5:
         name = "interrupted"

@@ -11,7 +11,7 @@ from ._validate import choice
 from .problem import Problem
 from .solution import Solution
 
-SOLVERS = ("ipopt", "sqp")
+SOLVERS = ("ipopt", "ipopt_native", "sqp")
 INITS = ("zero", "linear")
 # The largest iteration limit (IPOPT counts iterations in a 32-bit int).
 MAX_ITER_LIMIT = 2**31 - 1
@@ -70,7 +70,7 @@ def checked_settings(
     if not (isinstance(tol, (int, float)) and np.isfinite(tol) and tol > 0):
         raise ValueError(f"tol: expected a finite positive number, got {tol!r}")
     if max_iter is None:
-        max_iter = 3000 if solver == "ipopt" else 1000
+        max_iter = 1000 if solver == "sqp" else 3000
     if (
         isinstance(max_iter, bool)
         or not isinstance(max_iter, (int, np.integer))
@@ -112,6 +112,10 @@ def solve_transcribed(
         from .ipopt import solve_ipopt
 
         result = solve_ipopt(tr, y0, float(tol), int(max_iter), options, duals)
+    elif solver == "ipopt_native":
+        from .ipopt_native import solve_ipopt_native
+
+        result = solve_ipopt_native(tr, y0, float(tol), int(max_iter), options)
     else:
         from .sqp import solve_sqp
 
@@ -188,6 +192,8 @@ def _warm_start(
             ),
         )
     y0 = np.asarray(init.y, dtype=np.float64)
+    if solver == "ipopt_native":
+        return y0, None, "primal only (ipopt_native does not take starting multipliers yet)"
     if solver != "ipopt":
         return y0, None, "primal only (the SQP does not take starting multipliers yet)"
     if init.solver != "ipopt":

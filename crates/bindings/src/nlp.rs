@@ -125,6 +125,27 @@ impl PyTranscription {
         Ok(())
     }
 
+    /// At a new point: `J(y)` returned, and `dJ/dy`, `g(y)` and the Jacobian values
+    /// written into `grad`, `g` and `jac`, in one call (the nodes are evaluated once).
+    fn evaluate(
+        &mut self,
+        y: PyReadonlyArray1<'_, f64>,
+        mut grad: PyReadwriteArray1<'_, f64>,
+        mut g: PyReadwriteArray1<'_, f64>,
+        mut jac: PyReadwriteArray1<'_, f64>,
+    ) -> PyResult<f64> {
+        let y = y.as_slice()?;
+        let (grad, g, jac) = (grad.as_slice_mut()?, g.as_slice_mut()?, jac.as_slice_mut()?);
+        check_len("y", y.len(), self.inner.n())?;
+        check_len("grad", grad.len(), self.inner.n())?;
+        check_len("g", g.len(), self.inner.m())?;
+        check_len("jac", jac.len(), self.inner.jacobian_structure().0.len())?;
+        self.inner.jacobian_values(y, jac);
+        self.inner.gradient(y, grad);
+        self.inner.constraints(y, g);
+        Ok(self.inner.objective(y))
+    }
+
     /// `(rows, cols)` of the constraint Jacobian.
     fn jacobian_structure<'py>(
         &self,

@@ -1,6 +1,8 @@
 //! NLP evaluation costs at the paper's size (ballbot, N = 100). Every call alternates
 //! between two points, so the per-point cache of node evaluations never hits and each
-//! figure is the full cost of a fresh point.
+//! figure is the full cost of a fresh point. `hessian_after_jacobian` is the Hessian in the
+//! order IPOPT asks for it (after the Jacobian at the same point, whose node and midpoint
+//! evaluations it reuses).
 //! Run: `cargo bench -p rusttraj-transcription --bench nlp`.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
@@ -48,6 +50,22 @@ fn nlp(c: &mut Criterion) {
         c.bench_function(&format!("hessian/ballbot/{name}/N100"), |b| {
             b.iter(|| t.hessian_values(&points[next()], 1.0, &lambda, &mut hess))
         });
+        c.bench_function(
+            &format!("hessian_after_jacobian/ballbot/{name}/N100"),
+            |b| {
+                b.iter_custom(|iters| {
+                    let mut spent = std::time::Duration::ZERO;
+                    for _ in 0..iters {
+                        let y = &points[next()];
+                        t.jacobian_values(y, &mut jac);
+                        let start = std::time::Instant::now();
+                        t.hessian_values(black_box(y), 1.0, &lambda, &mut hess);
+                        spent += start.elapsed();
+                    }
+                    spent
+                })
+            },
+        );
     }
 }
 

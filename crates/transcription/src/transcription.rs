@@ -37,10 +37,10 @@ struct Scratch {
     local_jac: Vec<f64>,
     /// Local dense Lagrangian Hessian, `W x W`.
     local_hess: Vec<f64>,
-    /// `C = d(x_c, u_c)/d(z_k, z_{k+1}, dT)`, `nz x W`.
+    /// `C = d(x_c, u_c)/d(z_k, z_{k+1}, dT)`, column-major (`W` columns of `nz`).
     c: Vec<f64>,
-    /// `H_c C`, `nz x W`.
-    hc_c: Vec<f64>,
+    /// `H_g C`, column-major.
+    hc: Vec<f64>,
     /// Model Hessian buffer, `nz x nz`.
     hz: Vec<f64>,
     /// Hermite-Simpson midpoint multipliers `-sigma_k`, `(N-1) x nx`.
@@ -138,6 +138,11 @@ pub struct Transcription {
     interval_hess_entries: Vec<(usize, usize)>,
     /// Global Hessian index of interval `k`'s entry `e`.
     interval_hess_map: Vec<usize>,
+    /// Structurally non-zero rows of each column of `C` (Hermite-Simpson).
+    c_cols: Vec<Vec<usize>>,
+    /// Structurally non-zero rows of each column of the midpoint's `H_g` (model Hessian
+    /// plus cost diagonal).
+    hg_cols: Vec<Vec<usize>>,
     scratch: Scratch,
 }
 
@@ -173,12 +178,15 @@ impl Transcription {
             node_hess_map: vec![],
             interval_hess_entries: vec![],
             interval_hess_map: vec![],
+            c_cols: vec![],
+            hg_cols: vec![],
             scratch: Scratch::default(),
             problem,
         };
         t.defect_entries = t.defect_pattern();
         t.node_hess_entries = t.node_hessian_pattern();
         t.interval_hess_entries = t.interval_hessian_pattern();
+        (t.c_cols, t.hg_cols) = t.midpoint_product_columns();
         let shape = Shape {
             nx,
             nz,
@@ -229,7 +237,7 @@ impl Transcription {
             local_jac: vec![0.0; nx * w],
             local_hess: vec![0.0; w * w],
             c: vec![0.0; nz * w],
-            hc_c: vec![0.0; nz * w],
+            hc: vec![0.0; nz * w],
             hz: vec![0.0; nz * nz],
             mid_lam: sizes.filled(intervals * nx, 0.0)?,
             mid_hess: sizes.filled(intervals * nz * nz, 0.0)?,
@@ -396,6 +404,32 @@ impl Transcription {
             Scheme::Trapezoidal => (0..2 * nz).map(|j| (w - 1, j)).collect(),
             Scheme::Euler => (0..nz).map(|j| (w - 1, j)).collect(),
         }
+    }
+
+    /// For `C' H_g C` and `J_c C` over structural non-zeros only: the non-zero rows of each
+    /// column of `C` and of the midpoint's `H_g` (model Hessian plus cost diagonal); empty
+    /// except for Hermite-Simpson.
+    fn midpoint_product_columns(&self) -> (Vec<Vec<usize>>, Vec<Vec<usize>>) {
+        if self.scheme != Scheme::HermiteSimpson {
+            return (vec![], vec![]);
+        }
+        let nz = self.nz;
+        let w = 2 * nz + 1;
+        let model_pattern = self.problem.model.hessian_pattern();
+        let c = self.midpoint_pattern(&self.problem.model.jacobian_pattern());
+        let c_cols = (0..w)
+            .map(|l| (0..nz).filter(|&q| c[q * w + l]).collect())
+            .collect();
+        let hg_cols = (0..nz)
+            .map(|q| {
+                (0..nz)
+                    .filter(|&i| {
+                        model_pattern[i * nz + q] || (i == q && self.cost_weight(q) != 0.0)
+                    })
+                    .collect()
+            })
+            .collect();
+        (c_cols, hg_cols)
     }
 
     /// Builds the Hessian structure and the index maps of the node and interval blocks
@@ -852,7 +886,7 @@ impl Nlp for Transcription {
             self.eval_midpoints(y, true);
         }
         let mut d = std::mem::take(&mut self.scratch.local_jac);
-        let mut row_c = std::mem::take(&mut self.scratch.vw);
+        let mut c = std::mem::take(&mut self.scratch.c);
         let per = self.defect_entries.len();
         for k in 0..self.nodes - 1 {
             let s = &self.scratch;
@@ -889,32 +923,28 @@ impl Nlp for Transcription {
                     }
                 }
             }
-            if self.scheme == Scheme::HermiteSimpson {
-                for i in 0..nx {
-                    let jc_row = &self.scratch.mid_jac[(k * nx + i) * nz..(k * nx + i + 1) * nz];
-                    pullback(
-                        nx,
-                        nz,
-                        &self.scratch.f,
-                        &self.scratch.jac,
-                        k,
-                        dt,
-                        jc_row,
-                        &mut row_c,
-                    );
-                    let r = &mut d[i * w..(i + 1) * w];
-                    for l in 0..w {
-                        r[l] -= 4.0 / 6.0 * dt * row_c[l];
-                    }
-                }
-            }
             let out = &mut values[k * per..(k + 1) * per];
-            for (v, &(i, l)) in out.iter_mut().zip(&self.defect_entries) {
-                *v = d[i * w + l];
+            if self.scheme == Scheme::HermiteSimpson {
+                // - (4 dT / 6) J_c C on the structural entries, over C's non-zero rows only.
+                self.fill_c(k, dt, &mut c);
+                let jc = &self.scratch.mid_jac[k * nx * nz..(k + 1) * nx * nz];
+                let scale = 4.0 / 6.0 * dt;
+                for (v, &(i, l)) in out.iter_mut().zip(&self.defect_entries) {
+                    let col = &c[l * nz..(l + 1) * nz];
+                    let jc_c: f64 = self.c_cols[l]
+                        .iter()
+                        .map(|&q| jc[i * nz + q] * col[q])
+                        .sum();
+                    *v = d[i * w + l] - scale * jc_c;
+                }
+            } else {
+                for (v, &(i, l)) in out.iter_mut().zip(&self.defect_entries) {
+                    *v = d[i * w + l];
+                }
             }
         }
         self.scratch.local_jac = d;
-        self.scratch.vw = row_c;
+        self.scratch.c = c;
         let mut idx = (self.nodes - 1) * per;
         if self.problem.terminal == Terminal::Constraint {
             values[idx..idx + nx].iter_mut().for_each(|v| *v = 1.0);
@@ -1012,24 +1042,27 @@ impl Nlp for Transcription {
                 for i in 0..nz {
                     s.hz[i * nz + i] += obj_factor * 2.0 * self.cost_weight(i);
                 }
-                self.fill_c(&mut s, k, dt);
-                s.hc_c.iter_mut().for_each(|v| *v = 0.0);
-                for i in 0..nz {
-                    for q in 0..nz {
-                        let h = s.hz[i * nz + q];
-                        if h != 0.0 {
-                            for l in 0..w {
-                                s.hc_c[i * w + l] += h * s.c[q * w + l];
-                            }
+                // Only the structural entries of C' H_g C, over the structural non-zeros of
+                // C and H_g (C is half identity, plus node Jacobian rows for the states).
+                let mut c = std::mem::take(&mut s.c);
+                self.fill_c_from(&s, k, dt, &mut c);
+                s.hc.iter_mut().for_each(|v| *v = 0.0);
+                for l in 0..w {
+                    let hc = &mut s.hc[l * nz..(l + 1) * nz];
+                    for &q in &self.c_cols[l] {
+                        let cq = c[l * nz + q];
+                        for &i in &self.hg_cols[q] {
+                            hc[i] += s.hz[i * nz + q] * cq;
                         }
                     }
                 }
-                // only the structural entries of C' H_g C
                 let scale = 4.0 / 6.0 * dt;
                 for &(a, b) in &self.interval_hess_entries {
-                    let v: f64 = (0..nz).map(|q| s.c[q * w + a] * s.hc_c[q * w + b]).sum();
+                    let (ca, hcb) = (&c[a * nz..(a + 1) * nz], &s.hc[b * nz..(b + 1) * nz]);
+                    let v: f64 = self.c_cols[a].iter().map(|&q| ca[q] * hcb[q]).sum();
                     s.local_hess[a * w + b] += scale * v;
                 }
+                s.c = c;
             }
             let map = &self.interval_hess_map[k * per..(k + 1) * per];
             for (&gidx, &(i, j)) in map.iter().zip(&self.interval_hess_entries) {
@@ -1064,21 +1097,27 @@ impl Nlp for Transcription {
 }
 
 impl Transcription {
-    /// The explicit `C = d(x_c, u_c)/d(z_k, z_{k+1}, dT)` of interval `k` into `s.c`.
-    fn fill_c(&self, s: &mut Scratch, k: usize, dt: f64) {
+    /// The explicit `C = d(x_c, u_c)/d(z_k, z_{k+1}, dT)` of interval `k`, column-major
+    /// (`W` columns of `nz`), into `c`, from the node values in the scratch space.
+    fn fill_c(&self, k: usize, dt: f64, c: &mut [f64]) {
+        self.fill_c_from(&self.scratch, k, dt, c);
+    }
+
+    /// As [`Self::fill_c`], from the node values in `s`.
+    fn fill_c_from(&self, s: &Scratch, k: usize, dt: f64, c: &mut [f64]) {
         let (nx, nz) = (self.nx, self.nz);
         let w = 2 * nz + 1;
-        s.c.iter_mut().for_each(|v| *v = 0.0);
+        c.iter_mut().for_each(|v| *v = 0.0);
         for i in 0..nz {
-            s.c[i * w + i] = 0.5;
-            s.c[i * w + nz + i] = 0.5;
+            c[i * nz + i] = 0.5;
+            c[(nz + i) * nz + i] = 0.5;
         }
         for i in 0..nx {
             for j in 0..nz {
-                s.c[i * w + j] += dt / 8.0 * s.jac[(k * nx + i) * nz + j];
-                s.c[i * w + nz + j] -= dt / 8.0 * s.jac[((k + 1) * nx + i) * nz + j];
+                c[j * nz + i] += dt / 8.0 * s.jac[(k * nx + i) * nz + j];
+                c[(nz + j) * nz + i] -= dt / 8.0 * s.jac[((k + 1) * nx + i) * nz + j];
             }
-            s.c[i * w + w - 1] = (s.f[k * nx + i] - s.f[(k + 1) * nx + i]) / 8.0;
+            c[(w - 1) * nz + i] = (s.f[k * nx + i] - s.f[(k + 1) * nx + i]) / 8.0;
         }
     }
 }

@@ -1,7 +1,8 @@
-"""The ballbot benchmark NLP written independently in CasADi (optional extra
-`rusttraj[peers]`): the dynamics symbolically from docs/ballbot.md section 4 (M, h, dV/dq,
-S(q) u, the Schur-complement solve) and the transcription from section 6, with rusttraj's
-variable layout and constraint-row order so that both NLPs can be compared row by row."""
+"""The benchmark NLPs written independently in CasADi (optional extra `rusttraj[peers]`):
+the ballbot's dynamics symbolically (M, h, dV/dq, S(q) u, the Schur-complement solve),
+the quadrotor's rigid-body dynamics with Z-Y-X Euler angles, and the transcription, with
+rusttraj's variable layout and constraint-row order so that the NLPs can be compared row
+by row."""
 
 from __future__ import annotations
 
@@ -86,6 +87,37 @@ def ballbot_dynamics(params: dict[str, float]) -> ca.Function:
     eta_dd = _solve3(schur, rhs_eta - mu * ca.mtimes(g.T, rhs_th) / c)
     th_dd = (rhs_th - mu * ca.mtimes(g, eta_dd)) / c
     xdot = ca.vertcat(dr, eta_dd[0], dp, eta_dd[1], dy, eta_dd[2], x[7], th_dd[0], x[9], th_dd[1])
+    return ca.Function("f", [x, u], [xdot], ["x", "u"], ["xdot"])
+
+
+def quadrotor_dynamics(params: dict[str, float]) -> ca.Function:
+    """`f(x, u)` of the quadrotor as a CasADi SX Function: x = (p, phi/theta/psi, v,
+    body rates), u = the four rotor thrusts in the "+" layout."""
+    x, u = ca.SX.sym("x", 12), ca.SX.sym("u", 4)
+    p = params
+    sphi, cphi = ca.sin(x[3]), ca.cos(x[3])
+    sth, cth = ca.sin(x[4]), ca.cos(x[4])
+    spsi, cpsi = ca.sin(x[5]), ca.cos(x[5])
+    wp, wq, wr = x[9], x[10], x[11]
+    a = (((u[0] + u[1]) + u[2]) + u[3]) / p["m"]
+    tau_x = (u[1] - u[3]) * p["L"]
+    tau_y = (u[2] - u[0]) * p["L"]
+    tau_z = (u[0] - u[1] + u[2] - u[3]) * p["c_M"]
+    s_term = sphi * wq + cphi * wr
+    xdot = ca.vertcat(
+        x[6],
+        x[7],
+        x[8],
+        wp + s_term * (sth / cth),
+        cphi * wq - sphi * wr,
+        s_term / cth,
+        a * (cpsi * sth * cphi + spsi * sphi),
+        a * (spsi * sth * cphi - cpsi * sphi),
+        a * (cth * cphi) - p["g"],
+        (wq * (p["Iyy"] - p["Izz"]) * wr + tau_x) / p["Ixx"],
+        (wp * (p["Izz"] - p["Ixx"]) * wr + tau_y) / p["Iyy"],
+        (wp * (p["Ixx"] - p["Iyy"]) * wq + tau_z) / p["Izz"],
+    )
     return ca.Function("f", [x, u], [xdot], ["x", "u"], ["xdot"])
 
 

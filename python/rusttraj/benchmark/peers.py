@@ -1,12 +1,14 @@
-"""`rusttraj bench peers`: the same ballbot NLP solved by CasADi + IPOPT (exact Hessian,
-MUMPS) and by rusttraj's IPOPT and SQP, timed in the same process.
+"""`rusttraj bench peers`: the same NLP solved by CasADi + IPOPT (exact Hessian, MUMPS)
+and by rusttraj's IPOPT and SQP, timed in the same process: the ballbot tasks from the
+linear guess and the quadrotor from the zero guess.
 
-Fairness: CasADi's dynamics must match rusttraj's at the spec's test points (docs/ballbot.md
-5.1) to 1e-12, and its objective and constraint rows must match rusttraj's at two points,
-before anything is timed; both use the same variable layout, bounds and initial guess
-(linear), and the same IPOPT options (tol = constr_viol_tol = 1e-6, acceptable_iter = 0,
-max_iter = 3000). Setup (CasADi: symbolic construction + `nlpsol`; rusttraj: building the
-transcription) is reported apart from the solve (median of `repeats` after a warm-up).
+Fairness: CasADi's dynamics must match rusttraj's to 1e-12 (the ballbot also at the
+spec's test points, docs/ballbot.md 5.1), and its objective and constraint rows must match
+rusttraj's at two points, before anything is timed; both use the same variable layout,
+bounds and initial guess, and the same IPOPT options (tol = constr_viol_tol = 1e-6,
+acceptable_iter = 0, max_iter = 3000). Setup (CasADi: symbolic construction + `nlpsol`;
+rusttraj: building the transcription) is reported apart from the solve (median of
+`repeats` after a warm-up, the solvers interleaved round by round).
 """
 
 from __future__ import annotations
@@ -14,13 +16,15 @@ from __future__ import annotations
 import importlib.util
 import statistics
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from ..models import Ballbot
+from ..models import Ballbot, Quadrotor
+from ..problem import Problem
 from ..solve import solve
-from ..tasks import ballbot
+from ..tasks import by_name
 
 INSTALL_HINT = (
     "`rusttraj bench peers` needs CasADi: install the optional extra with "
@@ -28,7 +32,7 @@ INSTALL_HINT = (
 )
 TOL = 1e-6
 MAX_ITER = 3000
-SAME_OBJECTIVE_RTOL = 1e-5  # docs/ballbot.md 6.9
+SAME_OBJECTIVE_RTOL = 1e-8
 # docs/ballbot.md 5.1: (x, u, f).
 TEST_POINTS = (
     (
@@ -63,27 +67,49 @@ def available() -> bool:
     return importlib.util.find_spec("casadi") is not None
 
 
-def verify_dynamics(f: Any, model: Ballbot) -> float:
-    """Largest `|f_casadi - f| / max(1, |f|)` against the spec's values and rusttraj's `f`
-    at the test points; raises if over 1e-12."""
+def _worst(fc: np.ndarray, other: np.ndarray) -> float:
+    return float(np.max(np.abs(fc - other) / np.maximum(1.0, np.abs(other))))
+
+
+def verify_dynamics(f: Any, model: Ballbot | Quadrotor) -> float:
+    """Largest `|f_casadi - f| / max(1, |f|)` against rusttraj's `f` (and for the ballbot
+    the spec's values) at test points; raises if over 1e-12."""
     worst = 0.0
-    for x, u, ref in TEST_POINTS:
-        fc = np.asarray(f(x, u)).ravel()
-        for other in (np.asarray(ref), model.f(np.asarray(x, float), np.asarray(u, float))):
-            worst = max(worst, float(np.max(np.abs(fc - other) / np.maximum(1.0, np.abs(other)))))
+    if isinstance(model, Ballbot):
+        points = [(np.asarray(x, float), np.asarray(u, float)) for x, u, _ in TEST_POINTS]
+        for x, u, ref in TEST_POINTS:
+            worst = max(worst, _worst(np.asarray(f(x, u)).ravel(), np.asarray(ref)))
+    else:
+        rng = np.random.default_rng(0)
+        hover = (np.zeros(model.nx), np.full(model.nu, model.params["m"] * 9.81 / 4))
+        points = [hover] + [
+            (rng.uniform(-1.0, 1.0, model.nx), rng.uniform(0.0, 3.0, model.nu)) for _ in range(4)
+        ]
+    for x, u in points:
+        worst = max(worst, _worst(np.asarray(f(x, u)).ravel(), model.f(x, u)))
     if worst > 1e-12:
         raise RuntimeError(f"CasADi dynamics differ from rusttraj's by {worst:.2e} (> 1e-12)")
     return worst
 
 
-def _casadi(task: str, scheme: str, nodes: int, repeats: int) -> dict[str, Any]:
+def _casadi_dynamics(problem: Problem) -> Any:
+    from .casadi_nlp import ballbot_dynamics, quadrotor_dynamics
+
+    model = problem.model
+    f = (ballbot_dynamics if isinstance(model, Ballbot) else quadrotor_dynamics)(model.params)
+    verify_dynamics(f, model)
+    return f
+
+
+def _casadi(problem: Problem, scheme: str, nodes: int, init: str) -> Callable[[], dict[str, Any]]:
+    """Builds the CasADi NLP and solver (checked against rusttraj's) and returns one timed
+    solve as a function; its result has the setup time."""
     import casadi as ca
 
-    from .casadi_nlp import ballbot_dynamics, check_transcription, transcribe
+    from .casadi_nlp import check_transcription, transcribe
 
-    problem = ballbot(task)
     t0 = time.perf_counter()
-    f = ballbot_dynamics(problem.model.params)
+    f = _casadi_dynamics(problem)
     nlp = transcribe(problem, scheme, nodes, f)
     opts = {
         "ipopt.tol": TOL,
@@ -99,106 +125,159 @@ def _casadi(task: str, scheme: str, nodes: int, repeats: int) -> dict[str, Any]:
     solver = ca.nlpsol("solver", "ipopt", nlp, opts)
     setup = time.perf_counter() - t0
     tr = problem.transcribe(scheme, nodes)
-    y0 = np.asarray(tr.initial_guess("linear"))
+    y0 = np.asarray(tr.initial_guess(init))
     lbx, ubx = tr.variable_bounds()
     lbg, ubg = tr.constraint_bounds()
     probe = y0 + np.random.default_rng(0).normal(scale=0.1, size=y0.shape)
     mismatch = check_transcription(nlp, tr, [y0, probe])
     if mismatch > 1e-12:
-        raise RuntimeError(f"{task}: CasADi NLP differs from rusttraj's by {mismatch:.2e}")
+        raise RuntimeError(f"CasADi NLP differs from rusttraj's by {mismatch:.2e}")
     args = {"x0": y0, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
-    times = []
-    for i in range(repeats + 1):
+
+    def run() -> dict[str, Any]:
         t1 = time.perf_counter()
         res = solver(**args)
-        if i:
-            times.append(time.perf_counter() - t1)
-    stats = solver.stats()
-    return {
-        "setup": setup,
-        "solve": statistics.median(times),
-        "objective": float(res["f"]),
-        "success": bool(stats["success"]),
-        "status": stats["return_status"],
-        "iterations": int(stats["iter_count"]),
-    }
+        elapsed = time.perf_counter() - t1
+        stats = solver.stats()
+        # As rusttraj reports it: at the point projected onto the variable bounds (IPOPT
+        # relaxes them by 1e-8), by the same quadrature.
+        x = np.clip(np.asarray(res["x"]).ravel(), lbx, ubx)
+        return {
+            "setup": setup,
+            "solve": elapsed,
+            "objective": float(tr.objective(x)),
+            "success": bool(stats["success"]),
+            "status": stats["return_status"],
+            "iterations": int(stats["iter_count"]),
+            "callbacks": float("nan"),
+            "overhead": float("nan"),
+        }
+
+    return run
 
 
-def _rusttraj(task: str, scheme: str, nodes: int, solver: str, repeats: int) -> dict[str, Any]:
-    runs = [
-        solve(ballbot(task), scheme=scheme, nodes=nodes, solver=solver, init="linear", tol=TOL)
-        for _ in range(repeats + 1)
-    ][1:]
-    last = runs[-1]
-    return {
-        "setup": statistics.median(r.setup_time for r in runs),
-        "solve": statistics.median(r.solve_time for r in runs),
-        "objective": last.objective,
-        "success": last.success,
-        "status": last.status,
-        "iterations": last.iterations,
-    }
+def _rusttraj(
+    problem: Problem, scheme: str, nodes: int, init: str, solver: str
+) -> Callable[[], dict[str, Any]]:
+    """One timed rusttraj solve as a function."""
+
+    def run() -> dict[str, Any]:
+        sol = solve(problem, scheme=scheme, nodes=nodes, solver=solver, init=init, tol=TOL)
+        share = {"callbacks": float("nan"), "overhead": float("nan")}
+        if solver.startswith("ipopt"):
+            t = dict(sol.timings)
+            overhead = t.pop("ipopt_callback_overhead", float("nan"))
+            t.pop("ipopt_internal")
+            share = {
+                "callbacks": sum(t.values()) / sol.solve_time,
+                "overhead": overhead / sol.solve_time,
+            }
+        return {
+            "setup": sol.setup_time,
+            "solve": sol.solve_time,
+            "objective": sol.objective,
+            "success": sol.success,
+            "status": sol.status,
+            "iterations": sol.iterations,
+            **share,
+        }
+
+    return run
+
+
+def _interleaved(runs: dict[str, Callable[[], dict[str, Any]]], repeats: int) -> dict[str, Any]:
+    """Each solver once as a warm-up, then `repeats` rounds of one solve per solver, so a
+    change of the machine's load hits every solver alike. Times and shares are medians;
+    the rest is the last solve's."""
+    samples: dict[str, list[dict[str, Any]]] = {k: [] for k in runs}
+    for round_ in range(repeats + 1):
+        for key, run in runs.items():
+            result = run()
+            if round_:
+                samples[key].append(result)
+    out = {}
+    for key, results in samples.items():
+        last = dict(results[-1])
+        for field in ("setup", "solve", "callbacks", "overhead"):
+            last[field] = statistics.median(r[field] for r in results)
+        out[key] = last
+    return out
 
 
 def compare(
-    tasks: list[str], scheme: str = "hermite_simpson", nodes: int = 100, repeats: int = 3
+    tasks: list[str],
+    schemes: tuple[str, ...] = ("hermite_simpson",),
+    nodes: int = 100,
+    quadrotor_nodes: int = 50,
+    repeats: int = 3,
+    solvers: tuple[str, ...] = ("ipopt", "sqp"),
 ) -> list[dict[str, Any]]:
-    """One row per task: setup and solve time, objective and status of CasADi-IPOPT,
-    rusttraj-IPOPT and rusttraj-SQP, time ratios, and whether the objectives agree."""
-    from .casadi_nlp import ballbot_dynamics
-
-    model = Ballbot()
-    error = verify_dynamics(ballbot_dynamics(model.params), model)
+    """One row per task and scheme: setup and solve time, objective and status of
+    CasADi-IPOPT and of rusttraj's `solvers`, time ratios, and whether the objectives agree
+    to `SAME_OBJECTIVE_RTOL`. A task is `goto` (the ballbot's) or `robot/task`; ballbot
+    tasks run on `nodes` from the linear guess, the quadrotor on `quadrotor_nodes` from
+    the zero guess."""
     rows = []
-    for task in (t.removeprefix("ballbot/") for t in tasks):
-        res = {
-            "casadi": _casadi(task, scheme, nodes, repeats),
-            "ipopt": _rusttraj(task, scheme, nodes, "ipopt", repeats),
-            "sqp": _rusttraj(task, scheme, nodes, "sqp", repeats),
-        }
-        solved = [r["objective"] for r in res.values() if r["success"]]
-        ref = res["ipopt"]["objective"]
-        same = res["casadi"]["success"] and res["ipopt"]["success"]
-        same = same and all(abs(j - ref) <= SAME_OBJECTIVE_RTOL * abs(ref) for j in solved)
-        base = res["ipopt"]["solve"]
-        rows.append(
-            {
-                "task": task,
-                "scheme": scheme,
-                "nodes": nodes,
-                "dynamics_error": error,
-                **{f"{k}_{f}": v[f] for k, v in res.items() for f in v},
-                "casadi_over_ipopt": res["casadi"]["solve"] / base,
-                "sqp_over_ipopt": res["sqp"]["solve"] / base,
-                "same_objective": same,
-            }
-        )
+    for spec in tasks:
+        problem = by_name(spec if "/" in spec else f"ballbot/{spec}")
+        ballbot = isinstance(problem.model, Ballbot)
+        n, init = (nodes, "linear") if ballbot else (quadrotor_nodes, "zero")
+        for scheme in schemes:
+            runs = {"casadi": _casadi(problem, scheme, n, init)}
+            for solver in ("ipopt", *[s for s in solvers if s != "ipopt"]):
+                runs[solver] = _rusttraj(problem, scheme, n, init, solver)
+            res = _interleaved(runs, repeats)
+            ref = res["casadi"]["objective"]
+            diff = abs(res["ipopt"]["objective"] - ref) / abs(ref)
+            same = res["casadi"]["success"] and res["ipopt"]["success"]
+            rows.append(
+                {
+                    "task": spec,
+                    "scheme": scheme,
+                    "nodes": n,
+                    "init": init,
+                    **{f"{k}_{f}": v[f] for k, v in res.items() for f in v},
+                    "solvers": list(res),
+                    "casadi_over_ipopt": res["casadi"]["solve"] / res["ipopt"]["solve"],
+                    "objective_rel_diff": diff,
+                    "same_objective": same and diff <= SAME_OBJECTIVE_RTOL,
+                }
+            )
     return rows
 
 
 def format_table(rows: list[dict[str, Any]]) -> str:
-    """The comparison as a Markdown table."""
+    """The comparison as a Markdown table: one line per solver and row; the speed-up is
+    CasADi's solve time over this solver's."""
     head = (
-        "| task | solver | status | iter | setup s | solve s | x rusttraj IPOPT | objective |\n"
-        "|---|---|---|---|---|---|---|---|"
+        "| task | scheme | N | init | solver | status | iter | setup s | solve s "
+        "| CasADi / this | callbacks | callback wrapping | objective |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     )
     lines = [head]
-    names = {"casadi": "CasADi IPOPT", "ipopt": "rusttraj IPOPT", "sqp": "rusttraj SQP"}
+    names = {
+        "casadi": "CasADi IPOPT",
+        "ipopt": "rusttraj IPOPT",
+        "ipopt_native": "rusttraj IPOPT (native)",
+        "sqp": "rusttraj SQP",
+    }
+    pct = lambda v: "" if v != v else f"{100 * v:.0f} %"  # noqa: E731 (NaN: not measured)
     for r in rows:
-        for key, name in names.items():
-            ratio = r[f"{key}_solve"] / r["ipopt_solve"]
+        for key in r["solvers"]:
+            ratio = r["casadi_solve"] / r[f"{key}_solve"]
             lines.append(
-                f"| {r['task']} | {name} | {r[f'{key}_status']} | {r[f'{key}_iterations']} "
-                f"| {r[f'{key}_setup']:.3f} | {r[f'{key}_solve']:.3f} | {ratio:.2f} "
-                f"| {r[f'{key}_objective']:.8f} |"
+                f"| {r['task']} | {r['scheme']} | {r['nodes']} | {r['init']} | {names[key]} "
+                f"| {r[f'{key}_status']} | {r[f'{key}_iterations']} | {r[f'{key}_setup']:.3f} "
+                f"| {r[f'{key}_solve']:.3f} | {ratio:.2f} | {pct(r[f'{key}_callbacks'])} "
+                f"| {pct(r[f'{key}_overhead'])} | {r[f'{key}_objective']:.10f} |"
             )
     verdicts = "; ".join(
-        f"{r['task']}: {'same objective' if r['same_objective'] else 'OBJECTIVES DIFFER'}"
+        f"{r['task']} {r['scheme']}: "
+        + ("same objective" if r["same_objective"] else "OBJECTIVES DIFFER")
+        + f" ({r['objective_rel_diff']:.1e} rel.)"
         for r in rows
     )
-    first = rows[0] if rows else {}
     return (
-        f"N = {first.get('nodes')}, {first.get('scheme')}, linear init; CasADi "
-        f"dynamics match rusttraj's to {first.get('dynamics_error', float('nan')):.1e} at the "
-        f"spec's test points.\n\n" + "\n".join(lines) + f"\n\n{verdicts}"
+        "CasADi's dynamics match rusttraj's to 1e-12 and its NLP rows match rusttraj's "
+        "before timing.\n\n" + "\n".join(lines) + f"\n\n{verdicts}"
     )

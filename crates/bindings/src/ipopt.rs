@@ -1,0 +1,101 @@
+//! `_core.solve_ipopt_native`: IPOPT from a `libipopt` loaded at run time, driven from Rust
+//! through its C interface, with the GIL released.
+
+use crate::nlp::PyTranscription;
+use numpy::IntoPyArray;
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
+use rusttraj_ipopt::{IpoptLibrary, OptionValue};
+use rusttraj_transcription::Nlp;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
+
+/// Libraries stay loaded once opened: unloading and reloading a libipopt (and its MUMPS)
+/// per solve would cost more than many solves.
+fn library(path: &str) -> PyResult<Arc<IpoptLibrary>> {
+    static LOADED: OnceLock<Mutex<HashMap<String, Arc<IpoptLibrary>>>> = OnceLock::new();
+    let mut loaded = LOADED
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|e| e.into_inner());
+    if let Some(lib) = loaded.get(path) {
+        return Ok(Arc::clone(lib));
+    }
+    let lib = Arc::new(IpoptLibrary::load(path).map_err(|e| PyValueError::new_err(e.0))?);
+    loaded.insert(path.to_string(), Arc::clone(&lib));
+    Ok(lib)
+}
+
+fn option_value(name: &str, value: &Bound<'_, PyAny>) -> PyResult<OptionValue> {
+    if value.is_instance_of::<PyBool>() {
+        Err(PyValueError::new_err(format!(
+            "options['{name}']: expected a number or a string, got {value} (IPOPT's switches \
+             take 'yes' or 'no')"
+        )))
+    } else if value.is_instance_of::<PyInt>() {
+        Ok(OptionValue::Int(value.extract().map_err(|_| {
+            PyValueError::new_err(format!("options['{name}']: {value} is out of range"))
+        })?))
+    } else if value.is_instance_of::<PyFloat>() {
+        Ok(OptionValue::Num(value.extract()?))
+    } else if value.is_instance_of::<PyString>() {
+        Ok(OptionValue::Str(value.extract()?))
+    } else {
+        Err(PyValueError::new_err(format!(
+            "options['{name}']: expected a number or a string, got {}",
+            value.get_type().name()?
+        )))
+    }
+}
+
+/// Solves `tr` from `y0` with the IPOPT in the shared library `library`; `options` are
+/// IPOPT options by name (int, float or str, in the option's own type). Returns a dict of
+/// results; an option IPOPT rejects or a library without IPOPT's C interface raises
+/// ValueError. Ctrl-C (checked once per iteration) stops the solve.
+#[pyfunction]
+pub fn solve_ipopt_native<'py>(
+    py: Python<'py>,
+    mut tr: PyRefMut<'py, PyTranscription>,
+    library_path: &str,
+    y0: Vec<f64>,
+    options: &Bound<'py, PyDict>,
+) -> PyResult<Bound<'py, PyDict>> {
+    if y0.len() != tr.inner.n() {
+        return Err(PyValueError::new_err(format!(
+            "y0: expected shape ({},), got ({},)",
+            tr.inner.n(),
+            y0.len()
+        )));
+    }
+    let lib = library(library_path)?;
+    let mut opts = Vec::with_capacity(options.len());
+    for (key, value) in options.iter() {
+        let name: String = key.extract().map_err(|_| {
+            PyValueError::new_err(format!(
+                "options: keys must be IPOPT option names, got {key}"
+            ))
+        })?;
+        opts.push((name.clone(), option_value(&name, &value)?));
+    }
+    let nlp = &mut tr.inner;
+    let mut keep_going = || Python::with_gil(|py| py.check_signals().is_ok());
+    let result = py
+        .allow_threads(|| rusttraj_ipopt::solve(&lib, nlp, &y0, &opts, &mut keep_going))
+        .map_err(|e| PyValueError::new_err(e.0))?;
+    let out = PyDict::new(py);
+    out.set_item("status", result.status)?;
+    out.set_item("stopped_by_caller", result.stopped_by_caller)?;
+    out.set_item("y", result.y.into_pyarray(py))?;
+    out.set_item("objective", result.objective)?;
+    out.set_item("lambda", result.lambda.into_pyarray(py))?;
+    out.set_item("z_lo", result.z_lo.into_pyarray(py))?;
+    out.set_item("z_hi", result.z_hi.into_pyarray(py))?;
+    out.set_item("iterations", result.iterations)?;
+    let t = result.timings;
+    out.set_item("time_evaluation", t.evaluation.as_secs_f64())?;
+    out.set_item("time_hessian", t.hessian.as_secs_f64())?;
+    out.set_item("time_callback_overhead", t.callback_overhead.as_secs_f64())?;
+    out.set_item("time_total", t.total.as_secs_f64())?;
+    Ok(out)
+}

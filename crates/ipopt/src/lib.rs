@@ -1,0 +1,567 @@
+//! IPOPT on an [`Nlp`] through IPOPT's C interface (`IpStdCInterface.h`, IPOPT 3.14),
+//! from a `libipopt` shared library loaded at run time.
+//!
+//! No IPOPT build is linked in: [`IpoptLibrary::load`] opens whichever `libipopt` the
+//! caller names (for example the one a Python wheel ships), so the same driver can run
+//! different IPOPT builds on the same NLP. Every callback writes straight into IPOPT's
+//! arrays through the [`Nlp`] methods; the NLP's own per-point cache makes the objective,
+//! constraints and derivatives at one point share their node evaluations.
+
+use libloading::Library;
+use rusttraj_transcription::Nlp;
+use std::ffi::{c_char, c_int, c_void, CString};
+use std::fmt;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::time::{Duration, Instant};
+
+type Index = c_int;
+type Number = f64;
+type Problem = *mut c_void;
+
+type EvalF = unsafe extern "C" fn(Index, *const Number, bool, *mut Number, *mut c_void) -> bool;
+type EvalGradF = unsafe extern "C" fn(Index, *const Number, bool, *mut Number, *mut c_void) -> bool;
+type EvalG =
+    unsafe extern "C" fn(Index, *const Number, bool, Index, *mut Number, *mut c_void) -> bool;
+type EvalJacG = unsafe extern "C" fn(
+    Index,
+    *const Number,
+    bool,
+    Index,
+    Index,
+    *mut Index,
+    *mut Index,
+    *mut Number,
+    *mut c_void,
+) -> bool;
+type EvalH = unsafe extern "C" fn(
+    Index,
+    *const Number,
+    bool,
+    Number,
+    Index,
+    *const Number,
+    bool,
+    Index,
+    *mut Index,
+    *mut Index,
+    *mut Number,
+    *mut c_void,
+) -> bool;
+type IntermediateCb = unsafe extern "C" fn(
+    Index,
+    Index,
+    Number,
+    Number,
+    Number,
+    Number,
+    Number,
+    Number,
+    Number,
+    Number,
+    Index,
+    *mut c_void,
+) -> bool;
+
+type CreateFn = unsafe extern "C" fn(
+    Index,
+    *mut Number,
+    *mut Number,
+    Index,
+    *mut Number,
+    *mut Number,
+    Index,
+    Index,
+    Index,
+    EvalF,
+    EvalG,
+    EvalGradF,
+    EvalJacG,
+    EvalH,
+) -> Problem;
+type FreeFn = unsafe extern "C" fn(Problem);
+type StrOptionFn = unsafe extern "C" fn(Problem, *const c_char, *const c_char) -> bool;
+type NumOptionFn = unsafe extern "C" fn(Problem, *const c_char, Number) -> bool;
+type IntOptionFn = unsafe extern "C" fn(Problem, *const c_char, Index) -> bool;
+type SetIntermediateFn = unsafe extern "C" fn(Problem, IntermediateCb) -> bool;
+type SolveFn = unsafe extern "C" fn(
+    Problem,
+    *mut Number,
+    *mut Number,
+    *mut Number,
+    *mut Number,
+    *mut Number,
+    *mut Number,
+    *mut c_void,
+) -> c_int;
+
+/// A failure to load a library, to pass an option, or to set up a problem.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IpoptError(pub String);
+
+impl fmt::Display for IpoptError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for IpoptError {}
+
+/// A `libipopt` opened at run time, with the C-interface functions the driver uses.
+pub struct IpoptLibrary {
+    path: String,
+    create: CreateFn,
+    free: FreeFn,
+    str_option: StrOptionFn,
+    num_option: NumOptionFn,
+    int_option: IntOptionFn,
+    set_intermediate: SetIntermediateFn,
+    solve: SolveFn,
+    // Kept last so the function pointers above never outlive the library.
+    _lib: Library,
+}
+
+impl fmt::Debug for IpoptLibrary {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "IpoptLibrary({})", self.path)
+    }
+}
+
+impl IpoptLibrary {
+    /// Opens the shared library at `path` and looks up IPOPT's C interface in it.
+    pub fn load(path: &str) -> Result<Self, IpoptError> {
+        // SAFETY: loading runs the library's initialisers; a libipopt's are IPOPT's own.
+        let lib = unsafe { Library::new(path) }
+            .map_err(|e| IpoptError(format!("library: cannot open {path}: {e}")))?;
+        fn symbol<T: Copy>(lib: &Library, path: &str, name: &str) -> Result<T, IpoptError> {
+            // SAFETY: each name is looked up with the signature of IpStdCInterface.h.
+            unsafe { lib.get::<T>(name.as_bytes()) }
+                .map(|s| *s)
+                .map_err(|_| {
+                    IpoptError(format!(
+                        "library: {path} has no {name}; expected a libipopt with IPOPT's C \
+                         interface (3.14)"
+                    ))
+                })
+        }
+        Ok(IpoptLibrary {
+            create: symbol(&lib, path, "CreateIpoptProblem")?,
+            free: symbol(&lib, path, "FreeIpoptProblem")?,
+            str_option: symbol(&lib, path, "AddIpoptStrOption")?,
+            num_option: symbol(&lib, path, "AddIpoptNumOption")?,
+            int_option: symbol(&lib, path, "AddIpoptIntOption")?,
+            set_intermediate: symbol(&lib, path, "SetIntermediateCallback")?,
+            solve: symbol(&lib, path, "IpoptSolve")?,
+            path: path.to_string(),
+            _lib: lib,
+        })
+    }
+
+    /// The path the library was opened from.
+    pub fn path(&self) -> &str {
+        &self.path
+    }
+}
+
+/// The value of an IPOPT option: IPOPT has string, integer and real options.
+#[derive(Debug, Clone, PartialEq)]
+pub enum OptionValue {
+    Str(String),
+    Int(i32),
+    Num(f64),
+}
+
+/// What one solve returns.
+#[derive(Debug, Clone)]
+pub struct IpoptResult {
+    /// IPOPT's `ApplicationReturnStatus` code (0: solve succeeded).
+    pub status: i32,
+    /// Whether the `keep_going` callback stopped the solve.
+    pub stopped_by_caller: bool,
+    pub y: Vec<f64>,
+    pub objective: f64,
+    /// Constraint multipliers and bound multipliers, in IPOPT's signs.
+    pub lambda: Vec<f64>,
+    pub z_lo: Vec<f64>,
+    pub z_hi: Vec<f64>,
+    /// The last iteration count IPOPT reported.
+    pub iterations: usize,
+    pub timings: Timings,
+}
+
+/// Where a solve's wall time went.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Timings {
+    /// In the NLP: objective, gradient, constraints and Jacobian.
+    pub evaluation: Duration,
+    /// In the NLP: the Lagrangian Hessian.
+    pub hessian: Duration,
+    /// In the callbacks outside the NLP (index conversion of the structures, panics
+    /// caught, the caller's `keep_going`).
+    pub callback_overhead: Duration,
+    /// The whole `IpoptSolve`.
+    pub total: Duration,
+}
+
+struct State<'a> {
+    nlp: &'a mut dyn Nlp,
+    n: usize,
+    m: usize,
+    iterations: usize,
+    stopped: bool,
+    keep_going: &'a mut dyn FnMut() -> bool,
+    timings: Timings,
+}
+
+impl State<'_> {
+    /// Runs `f` on the state behind IPOPT's user-data pointer, timing it into `slot` and
+    /// turning a panic into a failed evaluation.
+    ///
+    /// # Safety
+    /// `data` must be the `State` pointer given to `IpoptSolve`, alive for the solve.
+    unsafe fn with(data: *mut c_void, f: impl FnOnce(&mut State<'_>) -> bool) -> bool {
+        let state = &mut *(data as *mut State<'_>);
+        catch_unwind(AssertUnwindSafe(|| f(state))).unwrap_or(false)
+    }
+
+    fn timed(&mut self, hessian: bool, f: impl FnOnce(&mut dyn Nlp)) {
+        let t0 = Instant::now();
+        f(self.nlp);
+        let spent = t0.elapsed();
+        if hessian {
+            self.timings.hessian += spent;
+        } else {
+            self.timings.evaluation += spent;
+        }
+    }
+}
+
+/// # Safety
+/// IPOPT calls this with arrays of the sizes declared in `CreateIpoptProblem`.
+unsafe extern "C" fn eval_f(
+    _n: Index,
+    x: *const Number,
+    _new_x: bool,
+    obj: *mut Number,
+    data: *mut c_void,
+) -> bool {
+    State::with(data, |s| {
+        let y = std::slice::from_raw_parts(x, s.n);
+        s.timed(false, |nlp| *obj = nlp.objective(y));
+        obj.read().is_finite()
+    })
+}
+
+/// # Safety
+/// As [`eval_f`].
+unsafe extern "C" fn eval_grad_f(
+    _n: Index,
+    x: *const Number,
+    _new_x: bool,
+    grad: *mut Number,
+    data: *mut c_void,
+) -> bool {
+    State::with(data, |s| {
+        let y = std::slice::from_raw_parts(x, s.n);
+        let out = std::slice::from_raw_parts_mut(grad, s.n);
+        s.timed(false, |nlp| nlp.gradient(y, out));
+        true
+    })
+}
+
+/// # Safety
+/// As [`eval_f`].
+unsafe extern "C" fn eval_g(
+    _n: Index,
+    x: *const Number,
+    _new_x: bool,
+    _m: Index,
+    g: *mut Number,
+    data: *mut c_void,
+) -> bool {
+    State::with(data, |s| {
+        let y = std::slice::from_raw_parts(x, s.n);
+        let out = std::slice::from_raw_parts_mut(g, s.m);
+        s.timed(false, |nlp| nlp.constraints(y, out));
+        out.iter().all(|v| v.is_finite())
+    })
+}
+
+/// Copies `(rows, cols)` into IPOPT's 0-based index arrays.
+///
+/// # Safety
+/// `i_row` and `j_col` hold `rows.len()` entries.
+unsafe fn write_structure(rows: &[usize], cols: &[usize], i_row: *mut Index, j_col: *mut Index) {
+    let (ir, jc) = (
+        std::slice::from_raw_parts_mut(i_row, rows.len()),
+        std::slice::from_raw_parts_mut(j_col, cols.len()),
+    );
+    for (k, (&r, &c)) in rows.iter().zip(cols).enumerate() {
+        // Sizes were checked against Index::MAX before the problem was created.
+        ir[k] = r as Index;
+        jc[k] = c as Index;
+    }
+}
+
+/// # Safety
+/// As [`eval_f`]; `values` is null when IPOPT asks for the structure.
+unsafe extern "C" fn eval_jac_g(
+    _n: Index,
+    x: *const Number,
+    _new_x: bool,
+    _m: Index,
+    nele: Index,
+    i_row: *mut Index,
+    j_col: *mut Index,
+    values: *mut Number,
+    data: *mut c_void,
+) -> bool {
+    State::with(data, |s| {
+        if values.is_null() {
+            let t0 = Instant::now();
+            let (rows, cols) = s.nlp.jacobian_structure();
+            write_structure(rows, cols, i_row, j_col);
+            s.timings.callback_overhead += t0.elapsed();
+        } else {
+            let y = std::slice::from_raw_parts(x, s.n);
+            let out = std::slice::from_raw_parts_mut(values, nele as usize);
+            s.timed(false, |nlp| nlp.jacobian_values(y, out));
+        }
+        true
+    })
+}
+
+/// # Safety
+/// As [`eval_jac_g`].
+unsafe extern "C" fn eval_h(
+    _n: Index,
+    x: *const Number,
+    _new_x: bool,
+    obj_factor: Number,
+    _m: Index,
+    lambda: *const Number,
+    _new_lambda: bool,
+    nele: Index,
+    i_row: *mut Index,
+    j_col: *mut Index,
+    values: *mut Number,
+    data: *mut c_void,
+) -> bool {
+    State::with(data, |s| {
+        if values.is_null() {
+            let t0 = Instant::now();
+            let (rows, cols) = s.nlp.hessian_structure();
+            write_structure(rows, cols, i_row, j_col);
+            s.timings.callback_overhead += t0.elapsed();
+        } else {
+            let y = std::slice::from_raw_parts(x, s.n);
+            let lam = std::slice::from_raw_parts(lambda, s.m);
+            let out = std::slice::from_raw_parts_mut(values, nele as usize);
+            s.timed(true, |nlp| nlp.hessian_values(y, obj_factor, lam, out));
+        }
+        true
+    })
+}
+
+/// # Safety
+/// As [`eval_f`].
+unsafe extern "C" fn intermediate(
+    _alg_mod: Index,
+    iter_count: Index,
+    _obj: Number,
+    _inf_pr: Number,
+    _inf_du: Number,
+    _mu: Number,
+    _d_norm: Number,
+    _regularization: Number,
+    _alpha_du: Number,
+    _alpha_pr: Number,
+    _ls_trials: Index,
+    data: *mut c_void,
+) -> bool {
+    State::with(data, |s| {
+        let t0 = Instant::now();
+        s.iterations = iter_count.max(0) as usize;
+        let go = (s.keep_going)();
+        s.stopped |= !go;
+        s.timings.callback_overhead += t0.elapsed();
+        go
+    })
+}
+
+/// An IPOPT problem, freed when dropped.
+struct Handle<'l> {
+    lib: &'l IpoptLibrary,
+    problem: Problem,
+}
+
+impl Drop for Handle<'_> {
+    fn drop(&mut self) {
+        // SAFETY: `problem` came from this library's CreateIpoptProblem and is freed once.
+        unsafe { (self.lib.free)(self.problem) }
+    }
+}
+
+fn index(what: &str, v: usize) -> Result<Index, IpoptError> {
+    Index::try_from(v).map_err(|_| {
+        IpoptError(format!(
+            "{what}: {v} is more than IPOPT's index type holds ({})",
+            Index::MAX
+        ))
+    })
+}
+
+/// Solves `nlp` from `y0` with the IPOPT in `lib` and `options` (IPOPT's names and
+/// values). `keep_going` is called once per iteration; returning false stops the solve
+/// (IPOPT status 5, with `stopped_by_caller` set). An option IPOPT rejects is an error
+/// naming it; a solver failure is a status.
+pub fn solve(
+    lib: &IpoptLibrary,
+    nlp: &mut dyn Nlp,
+    y0: &[f64],
+    options: &[(String, OptionValue)],
+    keep_going: &mut dyn FnMut() -> bool,
+) -> Result<IpoptResult, IpoptError> {
+    let (n, m) = (nlp.n(), nlp.m());
+    if y0.len() != n {
+        return Err(IpoptError(format!(
+            "y0: expected {n} entries, got {}",
+            y0.len()
+        )));
+    }
+    let (mut y_lo, mut y_hi) = {
+        let (lo, hi) = nlp.variable_bounds();
+        (lo.to_vec(), hi.to_vec())
+    };
+    let (mut g_lo, mut g_hi) = {
+        let (lo, hi) = nlp.constraint_bounds();
+        (lo.to_vec(), hi.to_vec())
+    };
+    // IPOPT's infinity is 1e19 by default (nlp_lower/upper_bound_inf).
+    for v in y_lo.iter_mut().chain(g_lo.iter_mut()) {
+        if *v == f64::NEG_INFINITY {
+            *v = -1e20;
+        }
+    }
+    for v in y_hi.iter_mut().chain(g_hi.iter_mut()) {
+        if *v == f64::INFINITY {
+            *v = 1e20;
+        }
+    }
+    let nele_jac = index("jacobian entries", nlp.jacobian_structure().0.len())?;
+    let nele_hess = index("hessian entries", nlp.hessian_structure().0.len())?;
+    // SAFETY: the arrays have the declared sizes; IPOPT copies the bounds.
+    let problem = unsafe {
+        (lib.create)(
+            index("n", n)?,
+            y_lo.as_mut_ptr(),
+            y_hi.as_mut_ptr(),
+            index("m", m)?,
+            g_lo.as_mut_ptr(),
+            g_hi.as_mut_ptr(),
+            nele_jac,
+            nele_hess,
+            0,
+            eval_f,
+            eval_g,
+            eval_grad_f,
+            eval_jac_g,
+            eval_h,
+        )
+    };
+    if problem.is_null() {
+        return Err(IpoptError(
+            "IPOPT could not create the problem (CreateIpoptProblem returned null)".into(),
+        ));
+    }
+    let handle = Handle { lib, problem };
+    for (name, value) in options {
+        let key = CString::new(name.as_str())
+            .map_err(|_| IpoptError(format!("options: bad option name {name:?}")))?;
+        // SAFETY: `key` and `v` are NUL-terminated and outlive the call.
+        let accepted = unsafe {
+            match value {
+                OptionValue::Str(s) => {
+                    let v = CString::new(s.as_str()).map_err(|_| {
+                        IpoptError(format!("options['{name}']: bad string value {s:?}"))
+                    })?;
+                    (lib.str_option)(handle.problem, key.as_ptr(), v.as_ptr())
+                }
+                OptionValue::Int(i) => (lib.int_option)(handle.problem, key.as_ptr(), *i),
+                OptionValue::Num(x) => (lib.num_option)(handle.problem, key.as_ptr(), *x),
+            }
+        };
+        if !accepted {
+            return Err(IpoptError(format!(
+                "options['{name}']: IPOPT rejected {value:?} (unknown option, wrong type or \
+                 out of range; see IPOPT's options reference)"
+            )));
+        }
+    }
+    // SAFETY: the callback has the C interface's signature.
+    unsafe { (lib.set_intermediate)(handle.problem, intermediate) };
+    let mut y = y0.to_vec();
+    let mut g = vec![0.0; m];
+    let mut lambda = vec![0.0; m];
+    let mut z_lo = vec![0.0; n];
+    let mut z_hi = vec![0.0; n];
+    let mut objective = f64::NAN;
+    let mut state = State {
+        nlp,
+        n,
+        m,
+        iterations: 0,
+        stopped: false,
+        keep_going,
+        timings: Timings::default(),
+    };
+    let t0 = Instant::now();
+    // SAFETY: every array has the size declared at creation, and `state` outlives the
+    // solve; the callbacks reach it only through the user-data pointer.
+    let status = unsafe {
+        (lib.solve)(
+            handle.problem,
+            y.as_mut_ptr(),
+            g.as_mut_ptr(),
+            &mut objective,
+            lambda.as_mut_ptr(),
+            z_lo.as_mut_ptr(),
+            z_hi.as_mut_ptr(),
+            &mut state as *mut State<'_> as *mut c_void,
+        )
+    };
+    state.timings.total = t0.elapsed();
+    drop(handle);
+    Ok(IpoptResult {
+        status,
+        stopped_by_caller: state.stopped,
+        y,
+        objective,
+        lambda,
+        z_lo,
+        z_hi,
+        iterations: state.iterations,
+        timings: state.timings,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_missing_library_is_an_error_naming_its_path() {
+        let err = IpoptLibrary::load("/no/such/libipopt.so").unwrap_err();
+        assert!(
+            err.0
+                .starts_with("library: cannot open /no/such/libipopt.so"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn a_library_without_the_c_interface_is_an_error_naming_the_symbol() {
+        // The C maths library is on every Linux machine and has no IPOPT in it.
+        let err = IpoptLibrary::load("libm.so.6").unwrap_err();
+        assert!(err.0.contains("has no CreateIpoptProblem"), "{err}");
+    }
+}
