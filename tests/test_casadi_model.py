@@ -277,3 +277,13 @@ def test_user_model_is_tracked_and_simulated(cart):
     sim = rt.simulate(sol, ctrl, model=cart.with_params({"m_p": 0.33}))
     assert sim.status == "ok" and sim.final_error < 0.2
     assert np.isnan(sim.final_position_error)  # no planar position
+
+
+def test_presets_come_from_the_registry(cart, ballbot):
+    assert ballbot.task_names == ["goto", "one_obstacle", "two_obstacles", "two_obstacles_bounds"]
+    assert cart.task_names == []
+    assert rt.tasks.by_name("quadrotor").name == "quadrotor/cylinder"
+    with pytest.raises(ValueError, match="task: unknown robot 'cartpole'.*ballbot/<task>"):
+        rt.tasks.by_name("cartpole/swing_up")
+    with pytest.raises(ValueError, match="task: unknown value 'goto'"):
+        rt.problem.preset(cart, "goto")

@@ -70,6 +70,11 @@ class Model:
         return self._core.facts
 
     @property
+    def task_names(self) -> list[str]:
+        """The names of the model's preset tasks (none for a user model)."""
+        return list(self._core.task_names)
+
+    @property
     def has_position(self) -> bool:
         """Whether the model has a planar position (which obstacles act on)."""
         return self._core.planar_position() is not None

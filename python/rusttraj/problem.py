@@ -211,7 +211,10 @@ class Problem:
         return f"Problem({self.name!r}, model={self.model.name}, obstacles={len(self.obstacles)})"
 
 
-def _task(model: Model, name: str, label: str) -> Problem:
+def preset(model: Model, name: str) -> Problem:
+    """The preset task `name` of a built-in model (its `task_names`), labelled
+    "<model>/<task>"."""
+    choice(name, "task", model.task_names or ["(none: user models have no presets)"])
     core = _core.Problem.task(model._core, name)
     return Problem(
         model,
@@ -226,17 +229,15 @@ def _task(model: Model, name: str, label: str) -> Problem:
         clearance=core.clearance,
         terminal=core.terminal,
         t_init=core.t_init,
-        name=label,
+        name=f"{model.name}/{name}",
     )
 
 
 def ballbot_task(name: str, model: Ballbot | None = None) -> Problem:
     """A ballbot task of the paper: goto, one_obstacle, two_obstacles, two_obstacles_bounds."""
-    choice(name, "task", _core.BALLBOT_TASKS)
-    return _task(model or Ballbot(), name, f"ballbot/{name}")
+    return preset(model or Ballbot(), name)
 
 
 def quadrotor_task(name: str = "cylinder", model: Quadrotor | None = None) -> Problem:
     """The quadrotor task of the paper: cylinder."""
-    choice(name, "task", _core.QUADROTOR_TASKS)
-    return _task(model or Quadrotor(), name, f"quadrotor/{name}")
+    return preset(model or Quadrotor(), name)

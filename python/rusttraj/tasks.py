@@ -7,8 +7,8 @@ The definitions live in Rust (`crates/transcription/src/tasks.rs`); these return
 from __future__ import annotations
 
 from . import _core
-from .models import Ballbot, Quadrotor
-from .problem import Problem, ballbot_task, quadrotor_task
+from .models import BUILT_IN, Ballbot, Quadrotor
+from .problem import Problem, ballbot_task, preset, quadrotor_task
 
 BALLBOT_TASKS: tuple[str, ...] = tuple(_core.BALLBOT_TASKS)
 QUADROTOR_TASKS: tuple[str, ...] = tuple(_core.QUADROTOR_TASKS)
@@ -27,10 +27,10 @@ def quadrotor(name: str = "cylinder", model: Quadrotor | None = None) -> Problem
 def by_name(spec: str) -> Problem:
     """`"ballbot/two_obstacles"` or `"quadrotor/cylinder"` as a Problem."""
     robot, _, task = spec.partition("/")
-    if robot == "ballbot":
-        return ballbot(task)
-    if robot == "quadrotor":
-        return quadrotor(task or "cylinder")
-    raise ValueError(
-        f"task: unknown robot {robot!r} in {spec!r}; allowed: ballbot/<task>, quadrotor/<task>"
-    )
+    if robot not in BUILT_IN:
+        allowed = ", ".join(f"{name}/<task>" for name in BUILT_IN)
+        raise ValueError(f"task: unknown robot {robot!r} in {spec!r}; allowed: {allowed}")
+    model = BUILT_IN[robot]()
+    names = model.task_names
+    # A model with a single preset task may be named alone ("quadrotor").
+    return preset(model, task or (names[0] if len(names) == 1 else task))

@@ -172,6 +172,12 @@ impl Model {
         }
     }
 
+    /// The names of the model's preset tasks (none for a user model).
+    #[getter]
+    fn task_names(&self) -> Vec<&'static str> {
+        self.built_in.map_or_else(Vec::new, |b| b.tasks.to_vec())
+    }
+
     /// The model's name.
     #[getter]
     fn name(&self) -> String {

@@ -21,6 +21,8 @@ pub struct BuiltIn {
     pub build: fn(Overrides) -> Result<Built, ParamError>,
     /// The named preset task of the model with these parameters.
     pub task: fn(Overrides, &str) -> Result<Problem, ProblemError>,
+    /// The preset task names.
+    pub tasks: &'static [&'static str],
 }
 
 fn ballbot(p: Overrides) -> Result<Built, ParamError> {
@@ -48,11 +50,13 @@ pub const BUILT_IN: &[BuiltIn] = &[
         name: "ballbot",
         build: ballbot,
         task: ballbot_task,
+        tasks: tasks::BALLBOT_TASKS,
     },
     BuiltIn {
         name: "quadrotor",
         build: quadrotor,
         task: quadrotor_task,
+        tasks: tasks::QUADROTOR_TASKS,
     },
 ];
 
