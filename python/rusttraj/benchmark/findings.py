@@ -99,9 +99,11 @@ def ipopt_faster(store: Store) -> Finding:
     faster = sum(a["solve_time"] < b["solve_time"] for a, b in pairs)
     ratios = [b["solve_time"] / a["solve_time"] for a, b in pairs]
     ns = [a["nodes"] for a, _ in pairs]
+    by_scheme: dict[str, list[int]] = {}
+    for a, _ in pairs:
+        by_scheme.setdefault(a["scheme"], []).append(a["nodes"])
     which = ", ".join(
-        f"{a['scheme']} N={a['nodes']}"
-        for a, _ in sorted(pairs, key=lambda p: (p[0]["scheme"], p[0]["nodes"]))
+        f"{scheme} N = {min(v)}-{max(v)} ({len(v)} N)" for scheme, v in sorted(by_scheme.items())
     )
     evidence = (
         f"IPOPT faster in {faster} of {len(pairs)} sweep configurations where both converged "
