@@ -132,3 +132,16 @@ def test_solution_to_npz_has_named_columns(plan, tmp_path):
         assert list(data["state_names"]) == model.state_names
         assert str(data["status"]) == plan.status
         assert float(data["objective"]) == plan.objective
+
+
+def test_problem_round_trips_and_replace_changes_only_the_named_fields():
+    problem = rt.tasks.ballbot("two_obstacles")
+    again = rt.Problem.from_dict(json.loads(json.dumps(problem.to_dict())))
+    assert again.to_dict() == problem.to_dict()
+    moved = problem.replace(obstacles=[(0.5, 0.5, 0.1)], t_init=2.0)
+    expected = {**problem.to_dict(), "obstacles": [[0.5, 0.5, 0.1]], "t_init": 2.0}
+    assert moved.to_dict() == expected
+    with pytest.raises(TypeError, match="replace: unknown field"):
+        problem.replace(obstacle=[])
+    with pytest.raises(ValueError, match="x_init"):
+        problem.replace(x_init=[0.0])

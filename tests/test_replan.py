@@ -9,7 +9,6 @@ from kkt_check import kkt_residual
 
 import rusttraj as rt
 from rusttraj.benchmark.metrics import passes
-from rusttraj.replan import problem_with
 
 NODES = 50
 
@@ -17,7 +16,7 @@ NODES = 50
 def moved(problem, dx=0.0, dy=0.0):
     """`problem` with its first obstacle moved by (dx, dy)."""
     (cx, cy, rho), *rest = problem.obstacles
-    return problem_with(problem, obstacles=[(cx + dx, cy + dy, rho), *rest])
+    return problem.replace(obstacles=[(cx + dx, cy + dy, rho), *rest])
 
 
 @pytest.fixture(scope="module")

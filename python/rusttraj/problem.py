@@ -191,21 +191,31 @@ class Problem:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Problem:
         """Inverse of `to_dict`."""
-        return cls(
-            built_in(d["model"], d["params"]),
-            d["x_init"],
-            d["x_goal"],
-            d["Q"],
-            d["R"],
-            t_bounds=d["t_bounds"],
-            obstacles=d["obstacles"],
-            state_bounds=d["state_bounds"],
-            input_bounds=d["input_bounds"],
-            clearance=d["clearance"],
-            terminal=d["terminal"],
-            t_init=d["t_init"],
-            name=d["name"],
-        )
+        fields = {k: v for k, v in d.items() if k not in ("model", "params")}
+        return cls(built_in(d["model"], d["params"]), **fields)
+
+    def replace(self, **changes: Any) -> Problem:
+        """A copy with the named constructor arguments changed (e.g. `x_init=`,
+        `obstacles=`, `model=`), built and checked as a new Problem."""
+        fields = {
+            "model": self.model,
+            "x_init": self.x_init,
+            "x_goal": self.x_goal,
+            "Q": self.Q,
+            "R": self.R,
+            "t_bounds": self.t_bounds,
+            "obstacles": self.obstacles,
+            "state_bounds": self.state_bounds,
+            "input_bounds": self.input_bounds,
+            "clearance": self.clearance,
+            "terminal": self.terminal,
+            "t_init": self.t_init,
+            "name": self.name,
+        }
+        unknown = sorted(set(changes) - set(fields))
+        if unknown:
+            raise TypeError(f"replace: unknown field(s) {unknown}; allowed: {sorted(fields)}")
+        return Problem(**{**fields, **changes})
 
     def __repr__(self) -> str:
         return f"Problem({self.name!r}, model={self.model.name}, obstacles={len(self.obstacles)})"

@@ -207,8 +207,8 @@ class Replanner:
             new_lo = max(lo - elapsed, MIN_HORIZON_FRACTION * lo)
             t_bounds = (new_lo, max(hi - elapsed, new_lo))
             t_init = min(max(t_init - elapsed, t_bounds[0]), t_bounds[1])
-        return problem_with(
-            p, x_init=x_now, obstacles=self.obstacles, t_bounds=t_bounds, t_init=t_init
+        return p.replace(
+            x_init=x_now, obstacles=self.obstacles, t_bounds=t_bounds, t_init=t_init
         )
 
     def _shifted(
@@ -242,32 +242,6 @@ class Replanner:
         if not all(np.all(np.isfinite(d)) for d in duals):
             return None, "primal only (the previous multipliers are not finite)"
         return duals, "primal-dual (the previous plan's point, shifted, and multipliers)"
-
-
-def problem_with(
-    problem: Problem,
-    x_init: Any = None,
-    obstacles: Sequence[Sequence[float]] | None = None,
-    t_bounds: tuple[float, float] | None = None,
-    t_init: float | None = None,
-) -> Problem:
-    """A copy of `problem` with another start, obstacles, duration bounds or initial-guess
-    duration (None keeps the problem's), built and checked as a new Problem."""
-    return Problem(
-        problem.model,
-        problem.x_init if x_init is None else x_init,
-        problem.x_goal,
-        problem.Q,
-        problem.R,
-        t_bounds=problem.t_bounds if t_bounds is None else t_bounds,
-        obstacles=problem.obstacles if obstacles is None else obstacles,
-        state_bounds=problem.state_bounds,
-        input_bounds=problem.input_bounds,
-        clearance=problem.clearance,
-        terminal=problem.terminal,
-        t_init=problem.t_init if t_init is None else t_init,
-        name=problem.name,
-    )
 
 
 def _obstacles(obstacles: Sequence[Sequence[float]]) -> list[tuple[float, float, float]]:

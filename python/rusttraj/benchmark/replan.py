@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from ..replan import problem_with
 from ..solution import Solution
 from ..solve import solve
 from ..tasks import by_name
@@ -53,7 +52,7 @@ def replan_table(
                     angle = rng.uniform(0.0, 2.0 * np.pi)
                     (cx, cy, rho), *rest = base_problem.obstacles
                     obstacle = (cx + distance * np.cos(angle), cy + distance * np.sin(angle), rho)
-                    problem = problem_with(base_problem, obstacles=[obstacle, *rest])
+                    problem = base_problem.replace(obstacles=[obstacle, *rest])
                     inits: dict[str, Any] = {
                         "cold": "linear",
                         "primal": primal_only,

@@ -12,7 +12,6 @@ import numpy as np
 
 from ..casadi_model import UserModel, from_casadi
 from ..models import Ballbot
-from ..problem import Problem
 from ..solve import solve
 from ..tasks import ballbot as ballbot_task
 
@@ -42,26 +41,6 @@ def casadi_ballbot(params: dict[str, float] | None = None) -> UserModel:
         tilt_states=facts.tilt_states,
         heading_state=facts.heading_state,
         clearance=facts.clearance,
-    )
-
-
-def with_model(problem: Problem, model: Any) -> Problem:
-    """`problem` with its model replaced (same task data)."""
-    d = problem.to_dict()
-    return Problem(
-        model,
-        d["x_init"],
-        d["x_goal"],
-        d["Q"],
-        d["R"],
-        t_bounds=d["t_bounds"],
-        obstacles=d["obstacles"],
-        state_bounds=d["state_bounds"],
-        input_bounds=d["input_bounds"],
-        clearance=d["clearance"],
-        terminal=d["terminal"],
-        t_init=d["t_init"],
-        name=d["name"] + "/casadi",
     )
 
 
@@ -124,7 +103,7 @@ def solve_table(
     """The task solved with the native and the CasADi ballbot, alternating, `repeats` times
     each: status, objective, iterations and the median solve time."""
     native = ballbot_task(task)
-    problems = {"native": native, "casadi": with_model(native, casadi_ballbot())}
+    problems = {"native": native, "casadi": native.replace(model=casadi_ballbot(), name=native.name + "/casadi")}
     runs: dict[str, list[Any]] = {k: [] for k in problems}
     for _ in range(repeats):
         for key, prob in problems.items():
