@@ -12,7 +12,7 @@ ca = pytest.importorskip("casadi")
 
 from test_models import BALLBOT_POINTS, assert_spec_close  # noqa: E402
 
-from rusttraj.benchmark.user_model import casadi_ballbot, with_model  # noqa: E402
+from rusttraj.benchmark.user_model import casadi_ballbot  # noqa: E402
 
 
 def cartpole(x, u, p):
@@ -185,7 +185,7 @@ def test_obstacles_need_a_planar_position(cart):
 
 def test_ballbot_through_casadi_solves_like_the_native_model(ballbot_ca):
     native = rt.tasks.ballbot("one_obstacle")
-    user = with_model(native, ballbot_ca)
+    user = native.replace(model=ballbot_ca)
     a = rt.solve(native, scheme="hermite_simpson", nodes=100, init="linear")
     b = rt.solve(user, scheme="hermite_simpson", nodes=100, init="linear")
     assert a.success and b.success

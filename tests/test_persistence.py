@@ -94,9 +94,9 @@ def test_controller_from_dict_rejects_an_unknown_model(plan):
 
 def test_controller_of_a_user_model_loads_with_the_model_given(tmp_path):
     pytest.importorskip("casadi")
-    from rusttraj.benchmark.user_model import casadi_ballbot, with_model
+    from rusttraj.benchmark.user_model import casadi_ballbot
 
-    sol = rt.solve(with_model(rt.tasks.ballbot("goto"), casadi_ballbot()), nodes=20)
+    sol = rt.solve(rt.tasks.ballbot("goto").replace(model=casadi_ballbot()), nodes=20)
     assert sol.success
     ctrl = rt.tvlqr(sol)
     d = json.loads(json.dumps(ctrl.to_dict()))
