@@ -92,3 +92,12 @@ def test_ctrl_c_stops_the_solve_with_status_interrupted():
         timer.cancel()
     assert sol.status == "interrupted" and not sol.success
     assert np.all(np.isfinite(sol.y))
+
+
+def test_numbers_are_converted_to_the_options_type():
+    # max_cpu_time is a real option given as an int; print_frequency_iter an integer
+    # option given as a float: both are accepted, as on the cyipopt path.
+    prob = rt.tasks.ballbot("goto")
+    options = {"max_cpu_time": 20, "print_frequency_iter": np.float64(2.0)}
+    sol = rt.solve(prob, nodes=10, solver="ipopt_native", options=options)
+    assert sol.success

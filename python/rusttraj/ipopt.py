@@ -181,9 +181,11 @@ def _candidates(key: str, value: Any) -> list[Any]:
     raise ValueError(f"options[{key!r}]: expected a number or a string, got {type(value).__name__}")
 
 
-def _set_options(nlp: Any, settings: dict[str, Any]) -> None:
-    """Sets IPOPT options, converting numpy scalars and int/float to the option's type.
-    ValueError naming the option and IPOPT's reason if IPOPT rejects it."""
+def _set_options(nlp: Any, settings: dict[str, Any]) -> dict[str, Any]:
+    """Sets IPOPT options, converting numpy scalars and int/float to the option's type, and
+    returns the values IPOPT accepted. ValueError naming the option and IPOPT's reason if
+    IPOPT rejects it."""
+    accepted: dict[str, Any] = {}
     with _captured_stdout() as captured:
         for key, value in settings.items():
             if not isinstance(key, str):
@@ -192,6 +194,7 @@ def _set_options(nlp: Any, settings: dict[str, Any]) -> None:
             for v in _candidates(key, value):
                 try:
                     nlp.add_option(key, v)
+                    accepted[key] = v
                     break
                 except (TypeError, ValueError, OverflowError) as exc:
                     reasons.append((captured().strip().splitlines() or [str(exc)])[0])
@@ -203,11 +206,13 @@ def _set_options(nlp: Any, settings: dict[str, Any]) -> None:
                     "(see IPOPT's options reference)"
                 )
             captured()
+    return accepted
 
 
-def check_options(options: dict[str, Any]) -> None:
+def check_options(options: dict[str, Any]) -> dict[str, Any]:
     """Checks IPOPT `options` (names, types, ranges) on a one-variable problem, without
-    solving; ValueError as `solve_ipopt` would raise."""
+    solving, and returns them in the types IPOPT accepted; ValueError as `solve_ipopt`
+    would raise."""
 
     class _Probe:
         def objective(self, y: np.ndarray) -> float:
@@ -217,7 +222,31 @@ def check_options(options: dict[str, Any]) -> None:
             return np.zeros(1)
 
     nlp = cyipopt.Problem(n=1, m=0, problem_obj=_Probe(), lb=[0.0], ub=[1.0])
-    _set_options(nlp, dict(options))
+    return _set_options(nlp, dict(options))
+
+
+# The number type (int or float) IPOPT declares for each option name seen so far.
+_NUMBER_TYPES: dict[str, type] = {}
+
+
+def typed_options(options: dict[str, Any]) -> dict[str, Any]:
+    """`options` with every number in the type IPOPT declares for its option, for drivers
+    that hand options to IPOPT as they are. An option's type is learned once, by
+    `check_options`; ValueError as `solve_ipopt` would raise."""
+    out: dict[str, Any] = {}
+    unseen: dict[str, Any] = {}
+    for key, value in options.items():
+        number = isinstance(value, (int, float, np.integer, np.floating))
+        if isinstance(value, (bool, np.bool_)) or (number and key not in _NUMBER_TYPES):
+            unseen[key] = value
+        elif number and (_NUMBER_TYPES[key] is float or float(value).is_integer()):
+            out[key] = _NUMBER_TYPES[key](value)
+        else:
+            out[key] = value  # a string, or a fraction for an integer option: IPOPT judges
+    for key, value in check_options(unseen).items():
+        _NUMBER_TYPES[key] = type(value)
+        out[key] = value
+    return {key: out[key] for key in options}
 
 
 @contextlib.contextmanager

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from .ipopt import STATUS_NAMES, default_settings
+from .ipopt import STATUS_NAMES, default_settings, typed_options
 
 LIBRARIES = ("casadi", "cyipopt")
 
@@ -60,25 +60,16 @@ def default_library() -> str:
     return "casadi" if _package_dir("casadi") else "cyipopt"
 
 
-def _plain(key: str, value: Any) -> Any:
-    """numpy scalars as Python numbers; anything else as given (Rust checks the types)."""
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.floating):
-        return float(value)
-    return value
-
-
 def solve_ipopt_native(
     tr: Any, y0: np.ndarray, tol: float, max_iter: int, options: dict[str, Any]
 ) -> dict[str, Any]:
     """Runs IPOPT from `y0` through the C interface of the libipopt named by
     `options["ipopt_library"]` (default: `default_library()`); the other options are
-    IPOPT's, in the option's own type (int or float or str). Returns the same dict as
-    `solve_ipopt`; never raises for a solver failure (Ctrl-C gives status "interrupted")."""
+    IPOPT's, numbers converted to the option's type as for solver "ipopt". Returns the same
+    dict as `solve_ipopt`; never raises for a solver failure (Ctrl-C gives status "interrupted")."""
     options = dict(options)
     path = library_path(str(options.pop("ipopt_library", default_library())))
-    settings = {k: _plain(k, v) for k, v in {**default_settings(tol, max_iter), **options}.items()}
+    settings = typed_options({**default_settings(tol, max_iter), **options})
     t0 = time.perf_counter()
     r = _core.solve_ipopt_native(tr, path, np.asarray(y0, dtype=np.float64).tolist(), settings)
     wall = time.perf_counter() - t0
