@@ -200,13 +200,16 @@ def test_warm_started_qps_reach_the_same_minimum_as_clarabel_alone():
 
 
 def test_sqp_wall_time_limit_is_a_status():
+    # The limit is far below one iteration's cost on any machine: the quadrotor from the
+    # zero guess now converges in well under a second, so a limit of a few tenths of a
+    # second would be met by a solve on a fast machine, and the test would not test it.
     sol = rt.solve(
         rt.tasks.quadrotor(),
         scheme="hermite_simpson",
         nodes=50,
         solver="sqp",
         init="zero",
-        options={"max_wall_time": 0.3},
+        options={"max_wall_time": 1e-4},
     )
     assert sol.status == "time_limit" and not sol.success
     assert sol.solve_time < 3.0
