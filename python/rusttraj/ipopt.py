@@ -18,6 +18,8 @@ from typing import Any
 import cyipopt
 import numpy as np
 
+from .solver_result import SolverResult
+
 # IPOPT's ApplicationReturnStatus codes.
 STATUS_NAMES = {
     0: "solve_succeeded",
@@ -296,11 +298,11 @@ def solve_ipopt(
     max_iter: int,
     options: dict[str, Any],
     duals: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
-) -> dict[str, Any]:
+) -> SolverResult:
     """Runs IPOPT (exact Hessian, MUMPS) from `y0`. `duals = (lagrange, zl, zu)` (the
     constraint multipliers and the lower and upper bound multipliers of an earlier solve of
     the same NLP structure) make it a primal-dual warm start with `warm_start_options`
-    (which `options` may override). Returns a dict of results; never raises for a solver
+    (which `options` may override). Returns a `SolverResult`; never raises for a solver
     failure (Ctrl-C gives status "interrupted"). Raises ValueError for an option IPOPT
     rejects."""
     cb = _Callbacks(tr)
@@ -348,14 +350,14 @@ def solve_ipopt(
     name = STATUS_NAMES.get(status, f"status_{status}")
     if cb.interrupted and status == 5:
         name = "interrupted"
-    return {
-        "y": np.asarray(y),
-        "status": name,
-        "success": status == 0,
-        "iterations": cb.iterations,
-        "objective": float(info["obj_val"]),
-        "solve_time": wall,
-        "timings": timings,
-        "multipliers": np.asarray(info["mult_g"]),
-        "bound_multipliers": (np.asarray(info["mult_x_L"]), np.asarray(info["mult_x_U"])),
-    }
+    return SolverResult(
+        y=np.asarray(y),
+        status=name,
+        success=status == 0,
+        iterations=cb.iterations,
+        objective=float(info["obj_val"]),
+        solve_time=wall,
+        timings=timings,
+        multipliers=np.asarray(info["mult_g"]),
+        bound_multipliers=(np.asarray(info["mult_x_L"]), np.asarray(info["mult_x_U"])),
+    )

@@ -14,6 +14,7 @@ import numpy as np
 
 from . import _core
 from .ipopt import STATUS_NAMES, default_settings, typed_options
+from .solver_result import SolverResult
 
 LIBRARIES = ("casadi", "cyipopt")
 
@@ -62,11 +63,11 @@ def default_library() -> str:
 
 def solve_ipopt_native(
     tr: Any, y0: np.ndarray, tol: float, max_iter: int, options: dict[str, Any]
-) -> dict[str, Any]:
+) -> SolverResult:
     """Runs IPOPT from `y0` through the C interface of the libipopt named by
     `options["ipopt_library"]` (default: `default_library()`); the other options are
-    IPOPT's, numbers converted to the option's type as for solver "ipopt". Returns the same
-    dict as `solve_ipopt`; never raises for a solver failure (Ctrl-C gives status "interrupted")."""
+    IPOPT's, numbers converted to the option's type as for solver "ipopt". Returns a
+    `SolverResult` as `solve_ipopt` does; never raises for a solver failure (Ctrl-C gives status "interrupted")."""
     options = dict(options)
     path = library_path(str(options.pop("ipopt_library", default_library())))
     settings = typed_options({**default_settings(tol, max_iter), **options})
@@ -84,15 +85,14 @@ def solve_ipopt_native(
         "ipopt_callback_overhead": r["time_callback_overhead"],
         "ipopt_internal": max(wall - callbacks, 0.0),
     }
-    return {
-        "y": np.asarray(r["y"]),
-        "status": name,
-        "success": status == 0,
-        "iterations": int(r["iterations"]),
-        "objective": float(r["objective"]),
-        "solve_time": wall,
-        "timings": timings,
-        "multipliers": np.asarray(r["lambda"]),
-        "bound_multipliers": (np.asarray(r["z_lo"]), np.asarray(r["z_hi"])),
-        "library": path,
-    }
+    return SolverResult(
+        y=np.asarray(r["y"]),
+        status=name,
+        success=status == 0,
+        iterations=int(r["iterations"]),
+        objective=float(r["objective"]),
+        solve_time=wall,
+        timings=timings,
+        multipliers=np.asarray(r["lambda"]),
+        bound_multipliers=(np.asarray(r["z_lo"]), np.asarray(r["z_hi"])),
+    )

@@ -120,7 +120,7 @@ def solve_transcribed(
         from .sqp import solve_sqp
 
         result = solve_sqp(tr, y0, float(tol), int(max_iter), options)
-    y, objective = _within_bounds(tr, result["y"], result["objective"])
+    y, objective = _within_bounds(tr, result.y, result.objective)
     if init_name in INITS:
         warm = "none"
     else:
@@ -131,17 +131,17 @@ def solve_transcribed(
         nodes=int(tr.nodes),
         solver=solver,
         y=y,
-        success=result["success"],
-        status=result["status"],
-        iterations=result["iterations"],
+        success=result.success,
+        status=result.status,
+        iterations=result.iterations,
         objective=objective,
         setup_time=setup_time,
-        solve_time=result["solve_time"],
-        timings=result["timings"],
-        multipliers=result.get("multipliers"),
+        solve_time=result.solve_time,
+        timings=result.timings,
+        multipliers=result.multipliers,
         init=init_name,
-        stats=result.get("stats", {}),
-        bound_multipliers=result.get("bound_multipliers"),
+        stats=result.stats,
+        bound_multipliers=result.bound_multipliers,
         warm_start=warm,
         warm_start_note=note,
     )

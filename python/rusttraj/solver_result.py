@@ -1,0 +1,32 @@
+"""What a solver driver (IPOPT through cyipopt, IPOPT from Rust, the SQP) returns to
+`rt.solve`, which turns it into a `Solution`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SolverResult:
+    """One solve's outcome in the solver's own terms. Never made for bad input: a driver
+    raises for that, and reports every solver outcome (failures included) as a status."""
+
+    y: np.ndarray
+    """The final iterate."""
+    status: str
+    """The solver's status name (e.g. "solve_succeeded", "solved", "interrupted")."""
+    success: bool
+    iterations: int
+    objective: float
+    solve_time: float
+    """Wall time of the solve [s]."""
+    timings: dict[str, float]
+    """Named parts of `solve_time` [s]; they add up to it."""
+    multipliers: np.ndarray
+    """Constraint multipliers, one per constraint row."""
+    bound_multipliers: tuple[np.ndarray, np.ndarray]
+    """Multipliers of the lower and upper variable bounds."""
+    stats: dict[str, float] = field(default_factory=dict)
+    """Solver-specific counters (the SQP's QP counts and final KKT residuals)."""
