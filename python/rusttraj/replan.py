@@ -24,7 +24,8 @@ import numpy as np
 from ._validate import as_float_array, choice, finite, vector
 from .problem import Problem, _check_within
 from .solution import Solution
-from .solve import checked_settings, solve_transcribed, structure
+from .solve import checked_settings, solve_transcribed, warm_duals
+from .solver_result import Duals
 
 HORIZONS = ("shrinking", "receding")
 # The shortest horizon a shrinking replan keeps, as a fraction of the task's shortest
@@ -227,20 +228,12 @@ class Replanner:
         xs[0] = x_now
         return np.concatenate([np.hstack([xs, us]).ravel(), [duration / (self.nodes - 1)]])
 
-    def _duals(
-        self, prev: Solution, problem: Problem, tr: Any
-    ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray] | None, str]:
-        """The previous IPOPT multipliers, node by node, if this NLP's rows are laid out as
-        the previous one's; else None and why."""
-        if self.solver != "ipopt":
-            return None, "primal only (the SQP does not take starting multipliers yet)"
-        if prev.multipliers is None or prev.bound_multipliers is None:
-            return None, "primal only (the previous plan has no multipliers)"
-        if structure(prev.problem, prev.transcription) != structure(problem, tr):
-            return None, "primal only (the constraint rows differ from the previous plan's)"
-        duals = (prev.multipliers, *prev.bound_multipliers)
-        if not all(np.all(np.isfinite(d)) for d in duals):
-            return None, "primal only (the previous multipliers are not finite)"
+    def _duals(self, prev: Solution, problem: Problem, tr: Any) -> tuple[Duals | None, str]:
+        """The previous plan's multipliers (and the SQP's working set), node by node, if
+        this NLP's rows are laid out as the previous one's; else None and why."""
+        duals, note = warm_duals(prev, problem, tr, self.solver)
+        if duals is None:
+            return None, note
         return duals, "primal-dual (the previous plan's point, shifted, and multipliers)"
 
 

@@ -22,7 +22,9 @@ class Solution:
     variable-bound multipliers, in the solver's own sign convention. `warm_start` says how
     `init` was used: "primal_dual" (point and multipliers), "primal" (point only; then
     `warm_start_note` says why the multipliers were not used, or that the point was
-    re-gridded) or "none" (a "zero" or "linear" guess)."""
+    re-gridded) or "none" (a "zero" or "linear" guess). `working_set` is the SQP's final
+    working set (constraint rows, variables: -1 at the lower bound, 1 at the upper bound or
+    an equality, 0 neither), which a warm start from this solution begins with."""
 
     problem: Problem
     scheme: str
@@ -42,6 +44,7 @@ class Solution:
     bound_multipliers: tuple[np.ndarray, np.ndarray] | None = None
     warm_start: str = "none"
     warm_start_note: str = ""
+    working_set: tuple[np.ndarray, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         self.y = np.asarray(self.y, dtype=np.float64)
@@ -214,6 +217,9 @@ class Solution:
             else [z.tolist() for z in self.bound_multipliers],
             "warm_start": self.warm_start,
             "warm_start_note": self.warm_start_note,
+            "working_set": None
+            if self.working_set is None
+            else [a.tolist() for a in self.working_set],
             "stats": dict(self.stats),
         }
 
@@ -258,6 +264,7 @@ class Solution:
         """Inverse of `to_dict`."""
         mult = d.get("multipliers")
         zb = d.get("bound_multipliers")
+        ws = d.get("working_set")
         return cls(
             problem=Problem.from_dict(d["problem"]),
             scheme=d["scheme"],
@@ -279,6 +286,9 @@ class Solution:
             else (np.asarray(zb[0], dtype=np.float64), np.asarray(zb[1], dtype=np.float64)),
             warm_start=d.get("warm_start", "none"),
             warm_start_note=d.get("warm_start_note", ""),
+            working_set=None
+            if ws is None
+            else (np.asarray(ws[0], dtype=np.int8), np.asarray(ws[1], dtype=np.int8)),
         )
 
     def __repr__(self) -> str:

@@ -10,6 +10,7 @@ import numpy as np
 from ._validate import choice
 from .problem import Problem
 from .solution import Solution
+from .solver_result import Duals
 
 SOLVERS = ("ipopt", "ipopt_native", "sqp")
 INITS = ("zero", "linear")
@@ -48,7 +49,7 @@ def solve(
     t0 = time.perf_counter()
     tr = problem.transcribe(scheme, nodes)
     setup_time = time.perf_counter() - t0
-    duals: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    duals: Duals | None = None
     if isinstance(init, Solution):
         y0, duals, note = _warm_start(problem, tr, init, solver)
         init_name = "incremental"
@@ -95,15 +96,15 @@ def solve_transcribed(
     setup_time: float,
     solver: str,
     y0: np.ndarray,
-    duals: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+    duals: Duals | None,
     init_name: str,
     note: str,
     tol: float,
     max_iter: int,
     options: dict[str, Any],
 ) -> Solution:
-    """Solves the transcription `tr` of `problem` from `y0` (and, for IPOPT, the multipliers
-    `duals`). `init_name` is "zero" or "linear" for a generated guess, else it names the
+    """Solves the transcription `tr` of `problem` from `y0` (and the multipliers `duals`;
+    the SQP also takes their working set). `init_name` is "zero" or "linear" for a generated guess, else it names the
     warm start ("incremental", "replan"); the Solution records it and the warm-start `note`.
     Arguments as checked by `checked_settings`."""
     if not np.all(np.isfinite(y0)):
@@ -111,7 +112,8 @@ def solve_transcribed(
     if solver == "ipopt":
         from .ipopt import solve_ipopt
 
-        result = solve_ipopt(tr, y0, float(tol), int(max_iter), options, duals)
+        ipopt_duals = None if duals is None else (duals.multipliers, *duals.bound_multipliers)
+        result = solve_ipopt(tr, y0, float(tol), int(max_iter), options, ipopt_duals)
     elif solver == "ipopt_native":
         from .ipopt_native import solve_ipopt_native
 
@@ -119,7 +121,7 @@ def solve_transcribed(
     else:
         from .sqp import solve_sqp
 
-        result = solve_sqp(tr, y0, float(tol), int(max_iter), options)
+        result = solve_sqp(tr, y0, float(tol), int(max_iter), options, duals)
     y, objective = _within_bounds(tr, result.y, result.objective)
     if init_name in INITS:
         warm = "none"
@@ -144,6 +146,7 @@ def solve_transcribed(
         bound_multipliers=result.bound_multipliers,
         warm_start=warm,
         warm_start_note=note,
+        working_set=result.working_set,
     )
     sol._tr = tr
     return sol
@@ -169,11 +172,34 @@ def structure(problem: Problem, tr: Any) -> tuple[Any, ...]:
     return (model.name, model.nx, model.nu, tr.scheme, tr.nodes, tr.n, tr.m, tr.row_names())
 
 
+def warm_duals(
+    prev: Solution, problem: Problem, tr: Any, solver: str
+) -> tuple[Duals | None, str]:
+    """The multipliers (and, for the SQP, the working set) of `prev` for `solver` on the
+    transcription `tr` of `problem`, if its rows are laid out as `prev`'s and `prev` came
+    from the same solver; else None and why."""
+    if solver == "ipopt_native":
+        return None, "primal only (ipopt_native does not take starting multipliers yet)"
+    if prev.solver != solver:
+        return None, f"primal only (the multipliers are {prev.solver}'s, not {solver}'s)"
+    if prev.multipliers is None or prev.bound_multipliers is None:
+        return None, "primal only (the previous solution has no multipliers)"
+    if structure(prev.problem, prev.transcription) != structure(problem, tr):
+        return None, "primal only (the constraint rows differ from the previous NLP's)"
+    duals = Duals(prev.multipliers, prev.bound_multipliers, prev.working_set)
+    arrays = [duals.multipliers, *duals.bound_multipliers]
+    if any(d.shape != (n,) for d, n in zip(arrays, (tr.m, tr.n, tr.n), strict=True)) or not all(
+        np.all(np.isfinite(d)) for d in arrays
+    ):
+        return None, "primal only (the previous multipliers are not finite or mis-sized)"
+    return duals, "primal-dual (the previous point and multipliers)"
+
+
 def _warm_start(
     problem: Problem, tr: Any, init: Solution, solver: str
-) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray] | None, str]:
-    """The starting point from a previous solution, the IPOPT multipliers to start from
-    (None for a primal-only start) and a note on what was (not) reused."""
+) -> tuple[np.ndarray, Duals | None, str]:
+    """The starting point from a previous solution, the multipliers to start from (None
+    for a primal-only start) and a note on what was (not) reused."""
     prev = init.problem.model
     model = problem.model
     if (prev.name, prev.nx, prev.nu) != (model.name, model.nx, model.nu):
@@ -192,19 +218,5 @@ def _warm_start(
             ),
         )
     y0 = np.asarray(init.y, dtype=np.float64)
-    if solver == "ipopt_native":
-        return y0, None, "primal only (ipopt_native does not take starting multipliers yet)"
-    if solver != "ipopt":
-        return y0, None, "primal only (the SQP does not take starting multipliers yet)"
-    if init.solver != "ipopt":
-        return y0, None, f"primal only (the multipliers are {init.solver}'s, not IPOPT's)"
-    if init.multipliers is None or init.bound_multipliers is None:
-        return y0, None, "primal only (the previous solution has no multipliers)"
-    duals = (init.multipliers, *init.bound_multipliers)
-    if structure(init.problem, init.transcription) != structure(problem, tr):
-        return y0, None, "primal only (the constraint rows differ from the previous NLP's)"
-    if any(d.shape != (n,) for d, n in zip(duals, (tr.m, tr.n, tr.n), strict=True)) or not all(
-        np.all(np.isfinite(d)) for d in duals
-    ):
-        return y0, None, "primal only (the previous multipliers are not finite or mis-sized)"
-    return y0, duals, "primal-dual (the previous point and multipliers)"
+    duals, note = warm_duals(init, problem, tr, solver)
+    return y0, duals, note

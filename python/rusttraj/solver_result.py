@@ -30,3 +30,18 @@ class SolverResult:
     """Multipliers of the lower and upper variable bounds."""
     stats: dict[str, float] = field(default_factory=dict)
     """Solver-specific counters (the SQP's QP counts and final KKT residuals)."""
+    working_set: tuple[np.ndarray, np.ndarray] | None = None
+    """The SQP's final working set: per constraint row and per variable, -1 (at the lower
+    bound), 1 (at the upper bound or an equality) or 0; None for IPOPT."""
+
+
+@dataclass(frozen=True)
+class Duals:
+    """The dual part of a warm start, as a previous solve of an NLP with the same rows
+    returned it."""
+
+    multipliers: np.ndarray
+    bound_multipliers: tuple[np.ndarray, np.ndarray]
+    working_set: tuple[np.ndarray, np.ndarray] | None = None
+    """The SQP's working set (see `SolverResult.working_set`); None derives it from the
+    nonzero multipliers."""

@@ -8,17 +8,31 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from .solver_result import SolverResult
+from .solver_result import Duals, SolverResult
 
 
 def solve_sqp(
-    tr: Any, y0: np.ndarray, tol: float, max_iter: int, options: dict[str, Any]
+    tr: Any,
+    y0: np.ndarray,
+    tol: float,
+    max_iter: int,
+    options: dict[str, Any],
+    duals: Duals | None = None,
 ) -> SolverResult:
-    """Runs the SQP from `y0`. Never raises for a solver failure; raises ValueError for a bad
-    option (naming it and the allowed values)."""
+    """Runs the SQP from `y0` and, if given, the multipliers and working set `duals` (its
+    first Hessian and first QP are then the previous solve's). Never raises for a solver
+    failure; raises ValueError for a bad option (naming it and the allowed values)."""
     settings = {"tol": tol, "max_iter": max_iter, **options}
+    warm = None
+    if duals is not None:
+        active = duals.working_set or (None, None)
+        warm = _core.SqpWarmStart(
+            np.asarray(duals.multipliers, dtype=np.float64).tolist(),
+            *(np.asarray(z, dtype=np.float64).tolist() for z in duals.bound_multipliers),
+            *(None if a is None else np.asarray(a, dtype=np.int8).tolist() for a in active),
+        )
     t0 = time.perf_counter()
-    r = _core.solve_sqp(tr, np.asarray(y0, dtype=np.float64).tolist(), settings)
+    r = _core.solve_sqp(tr, np.asarray(y0, dtype=np.float64).tolist(), settings, warm)
     wall = time.perf_counter() - t0
     parts = {
         "evaluation": r["time_evaluation"],
@@ -37,6 +51,7 @@ def solve_sqp(
         timings=timings,
         multipliers=np.asarray(r["lambda"]),
         bound_multipliers=(np.asarray(r["z_lo"]), np.asarray(r["z_hi"])),
+        working_set=(np.asarray(r["active_constraints"]), np.asarray(r["active_variables"])),
         stats={
             "qp_iterations": int(r["qp_iterations"]),
             "qp_solves": int(r["qp_solves"]),

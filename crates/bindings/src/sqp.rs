@@ -5,7 +5,7 @@ use numpy::IntoPyArray;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
-use rusttraj_sqp::{OptionValue, SqpSettings, SqpSolver};
+use rusttraj_sqp::{ActiveSet, OptionValue, SqpSettings, SqpSolver, WarmStart};
 use rusttraj_transcription::Nlp;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -46,15 +46,61 @@ pub fn check_sqp_options(options: &Bound<'_, PyDict>) -> PyResult<()> {
     solver_from(options).map(|_| ())
 }
 
-/// Solves `tr` with the Rust SQP from `y0`; `options` are SQP settings by name. Returns a
-/// dict of results. The GIL is released during the solve; Ctrl-C (checked once per major
-/// iteration) ends it with status "interrupted".
+/// The dual part of an SQP starting point: constraint multipliers `lambda_`, bound
+/// multipliers `z_lo` and `z_hi`, and optionally the working set of a previous solve
+/// (`active_constraints`, `active_variables`: -1 at the lower bound, 1 at the upper
+/// bound or an equality, 0 neither), as `solve_sqp` returns them.
+#[pyclass(name = "SqpWarmStart", module = "rusttraj._core", frozen)]
+pub struct PySqpWarmStart {
+    inner: WarmStart,
+}
+
+#[pymethods]
+impl PySqpWarmStart {
+    #[new]
+    #[pyo3(signature = (lambda_, z_lo, z_hi, active_constraints=None, active_variables=None))]
+    fn new(
+        lambda_: Vec<f64>,
+        z_lo: Vec<f64>,
+        z_hi: Vec<f64>,
+        active_constraints: Option<Vec<i8>>,
+        active_variables: Option<Vec<i8>>,
+    ) -> PyResult<Self> {
+        let active = match (active_constraints, active_variables) {
+            (Some(constraints), Some(variables)) => Some(ActiveSet {
+                constraints,
+                variables,
+            }),
+            (None, None) => None,
+            _ => {
+                return Err(PyValueError::new_err(
+                    "active_constraints, active_variables: give both or neither",
+                ))
+            }
+        };
+        Ok(Self {
+            inner: WarmStart {
+                lambda: lambda_,
+                z_lo,
+                z_hi,
+                active,
+            },
+        })
+    }
+}
+
+/// Solves `tr` with the Rust SQP from `y0` (and the multipliers and working set of `warm`);
+/// `options` are SQP settings by name. Returns a dict of results. The GIL is released
+/// during the solve; Ctrl-C (checked once per major iteration) ends it with status
+/// "interrupted".
 #[pyfunction]
+#[pyo3(signature = (tr, y0, options, warm=None))]
 pub fn solve_sqp<'py>(
     py: Python<'py>,
     mut tr: PyRefMut<'py, PyTranscription>,
     y0: Vec<f64>,
     options: &Bound<'py, PyDict>,
+    warm: Option<PyRef<'py, PySqpWarmStart>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     if y0.len() != tr.inner.n() {
         return Err(PyValueError::new_err(format!(
@@ -74,8 +120,9 @@ pub fn solve_sqp<'py>(
         !signalled
     });
     let nlp = &mut tr.inner;
+    let warm = warm.as_ref().map(|w| &w.inner);
     let result = py
-        .allow_threads(|| solver.solve(nlp, &y0))
+        .allow_threads(|| solver.solve_warm(nlp, &y0, warm))
         .map_err(|e| PyValueError::new_err(e.to_string()))?;
     let out = PyDict::new(py);
     out.set_item("status", result.status.as_str())?;
@@ -83,6 +130,8 @@ pub fn solve_sqp<'py>(
     out.set_item("lambda", result.lambda.into_pyarray(py))?;
     out.set_item("z_lo", result.z_lo.into_pyarray(py))?;
     out.set_item("z_hi", result.z_hi.into_pyarray(py))?;
+    out.set_item("active_constraints", result.active.constraints.into_pyarray(py))?;
+    out.set_item("active_variables", result.active.variables.into_pyarray(py))?;
     out.set_item("objective", result.objective)?;
     out.set_item("iterations", result.stats.iterations)?;
     out.set_item("qp_iterations", result.stats.qp_iterations)?;

@@ -172,6 +172,16 @@ impl ActiveSetQp {
         }
     }
 
+    /// Predicts the active set of the next QP as the working set `rows` (equality rows
+    /// always): a warm start from a previous solve.
+    pub(crate) fn predict_rows(&mut self, rows: &[bool]) {
+        let n_eq = self.n_eq;
+        let active = self.predicted.get_or_insert_with(|| vec![false; rows.len()]);
+        for (r, (a, &w)) in active.iter_mut().zip(rows).enumerate() {
+            *a = r < n_eq || w;
+        }
+    }
+
     /// Solves the QP on the predicted active set, correcting it up to `max_changes` times.
     /// Returns false (keeping the corrected prediction) if no working set tried satisfies
     /// the QP's optimality conditions to `tol`.

@@ -92,17 +92,10 @@ impl WorkingSet {
         }
     }
 
-    /// The first working set: equality rows and rows violated or tight at `b`.
-    pub(crate) fn initialize(&mut self, b: &[f64]) {
-        for (r, active) in self.active.iter_mut().enumerate() {
-            *active = r < self.n_eq || b[r] <= 0.0;
-        }
-    }
-
-    /// The working set predicted by a QP solution: equality rows and rows with `z_r > s_r`.
-    pub(crate) fn update(&mut self, z: &[f64], s: &[f64]) {
-        for (r, active) in self.active.iter_mut().enumerate() {
-            *active = r < self.n_eq || z[r] > s[r];
+    /// Sets the working set to the rows `rows` (equality rows always).
+    pub(crate) fn set(&mut self, rows: &[bool]) {
+        for (r, (active, &w)) in self.active.iter_mut().zip(rows).enumerate() {
+            *active = r < self.n_eq || w;
         }
     }
 

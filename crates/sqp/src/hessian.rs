@@ -196,17 +196,10 @@ impl HessianModel {
         self.augmentation.as_ref().map_or(0.0, |a| a.rho)
     }
 
-    /// The first working set of the augmented convexification, from the first `b`.
-    pub(crate) fn initialize_working_set(&mut self, b: &[f64]) {
+    /// The working set of the augmented convexification: the QP rows `rows`.
+    pub(crate) fn set_working_set(&mut self, rows: &[bool]) {
         if let Some(aug) = &mut self.augmentation {
-            aug.working_set.initialize(b);
-        }
-    }
-
-    /// The working set for the next iteration from an accepted QP's duals and slacks.
-    pub(crate) fn update_working_set(&mut self, z: &[f64], s: &[f64]) {
-        if let Some(aug) = &mut self.augmentation {
-            aug.working_set.update(z, s);
+            aug.working_set.set(rows);
         }
     }
 

@@ -38,9 +38,11 @@ mod qp;
 mod result;
 mod settings;
 mod solver;
+mod warm;
 
 pub use error::SqpError;
 pub use kkt::KktResiduals;
 pub use result::{IterationInfo, SolveStats, SqpResult, Status, TimeBreakdown};
 pub use settings::{Convexification, Globalization, HessianMode, OptionValue, SqpSettings};
 pub use solver::{IterationCallback, SqpSolver};
+pub use warm::{ActiveSet, WarmStart};

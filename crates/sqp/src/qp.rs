@@ -242,6 +242,14 @@ impl QpSubproblem {
         }
     }
 
+    /// Predicts the next QP's active set as the working set `rows` (see
+    /// [`ActiveSetQp::predict_rows`]); no effect without the active-set solve.
+    pub(crate) fn predict(&mut self, rows: &[bool]) {
+        if let Some(active_set) = self.active_set.as_mut() {
+            active_set.predict_rows(rows);
+        }
+    }
+
     /// Solves the plain QP: on the predicted active set if that succeeds, else with
     /// Clarabel. Either way the solution's active set becomes the next prediction.
     pub(crate) fn solve(&mut self) -> QpOutcome {

@@ -1,6 +1,7 @@
 //! What a solve returns: status, primal-dual point, residuals and statistics.
 
 use crate::kkt::KktResiduals;
+use crate::warm::ActiveSet;
 use std::fmt;
 use std::time::Duration;
 
@@ -94,6 +95,10 @@ pub struct SqpResult {
     pub z_lo: Vec<f64>,
     /// Multipliers (>= 0) of the upper variable bounds.
     pub z_hi: Vec<f64>,
+    /// The working set at the end: the bounds the last accepted step's QP predicted active
+    /// (a warm start's working set if no step was taken); see
+    /// [`WarmStart`](crate::WarmStart).
+    pub active: ActiveSet,
     /// Objective `J(y)` at the final iterate.
     pub objective: f64,
     /// KKT residuals at the final primal-dual point.

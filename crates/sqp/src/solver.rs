@@ -27,6 +27,7 @@ use crate::merit::{linearized_violation, slope, violation, Penalty};
 use crate::qp::{constraint_matrix, QpOutcome, QpSubproblem};
 use crate::result::{IterationInfo, SolveStats, SqpResult, Status, TimeBreakdown};
 use crate::settings::{Globalization, SqpSettings};
+use crate::warm::{ActiveSet, WarmStart};
 use rusttraj_transcription::Nlp;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -129,8 +130,20 @@ impl SqpSolver {
         nlp: &mut N,
         y0: &[f64],
     ) -> Result<SqpResult, SqpError> {
+        self.solve_warm(nlp, y0, None)
+    }
+
+    /// Solves `nlp` from `y0` and, if given, the multipliers and working set of `warm`
+    /// (see [`WarmStart`]). Errors for an inconsistent problem or a warm start of the
+    /// wrong size.
+    pub fn solve_warm<N: Nlp + ?Sized>(
+        &mut self,
+        nlp: &mut N,
+        y0: &[f64],
+        warm: Option<&WarmStart>,
+    ) -> Result<SqpResult, SqpError> {
         let start = Instant::now();
-        let mut run = Run::new(&self.settings, nlp, y0)?;
+        let mut run = Run::new(&self.settings, nlp, y0, warm)?;
         let deadline = Duration::try_from_secs_f64(self.settings.max_wall_time)
             .ok()
             .and_then(|limit| start.checked_add(limit));
@@ -208,6 +221,11 @@ struct Run<'a, N: Nlp + ?Sized> {
     /// Duals (of the unmodified QP) and slacks of the QP rows of the current step.
     z_rows: Vec<f64>,
     s_rows: Vec<f64>,
+    /// The working set: the QP rows predicted active (from the warm start, the first
+    /// right-hand side, then each accepted step's QP).
+    working: Vec<bool>,
+    /// Whether the first QP starts on `working` (a warm start).
+    warm: bool,
     d: Vec<f64>,
     d_soc: Vec<f64>,
     jd: Vec<f64>,
@@ -228,8 +246,16 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 impl<'a, N: Nlp + ?Sized> Run<'a, N> {
-    fn new(settings: &'a SqpSettings, nlp: &'a mut N, y0: &[f64]) -> Result<Self, SqpError> {
+    fn new(
+        settings: &'a SqpSettings,
+        nlp: &'a mut N,
+        y0: &[f64],
+        warm: Option<&WarmStart>,
+    ) -> Result<Self, SqpError> {
         let (n, m) = (nlp.n(), nlp.m());
+        if let Some(warm) = warm {
+            warm.validate(n, m)?;
+        }
         let (y_lo, y_hi) = nlp.variable_bounds();
         let (g_lo, g_hi) = nlp.constraint_bounds();
         let layout = Layout::new(y_lo, y_hi, g_lo, g_hi, n, m)?;
@@ -265,7 +291,11 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         let qp = QpSubproblem::new(&layout, p_colptr, p_rowval, constraint_matrix, settings);
         let mut y = y0.to_vec();
         layout.project(&mut y);
-        layout.push_inside(&mut y, settings.bound_push);
+        let mut working = vec![false; n_rows];
+        match warm {
+            Some(warm) => warm.working_rows(&layout, &mut working),
+            None => layout.push_inside(&mut y, settings.bound_push),
+        }
         let nnz = jac.rows.len();
         Ok(Self {
             settings,
@@ -292,14 +322,16 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             theta_trial: 0.0,
             grad: vec![0.0; n],
             jac_vals: vec![0.0; nnz],
-            lambda: vec![0.0; m],
-            z_lo: vec![0.0; n],
-            z_hi: vec![0.0; n],
+            lambda: warm.map_or_else(|| vec![0.0; m], |w| w.lambda.clone()),
+            z_lo: warm.map_or_else(|| vec![0.0; n], |w| w.z_lo.iter().map(|v| v.max(0.0)).collect()),
+            z_hi: warm.map_or_else(|| vec![0.0; n], |w| w.z_hi.iter().map(|v| v.max(0.0)).collect()),
             lambda_qp: vec![0.0; m],
             z_lo_qp: vec![0.0; n],
             z_hi_qp: vec![0.0; n],
             z_rows: vec![0.0; n_rows],
             s_rows: vec![0.0; n_rows],
+            working,
+            warm: warm.is_some(),
             d: vec![0.0; n],
             d_soc: vec![0.0; n],
             jd: vec![0.0; m],
@@ -329,7 +361,16 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             return Status::NumericalFailure;
         }
         self.layout.fill_rhs(&self.g, &self.y, self.qp.b_mut());
-        self.hessian.initialize_working_set(self.qp.constraints().1);
+        if self.warm {
+            self.qp.predict(&self.working);
+        } else {
+            // The first working set: equality rows and rows violated or tight at `y0`.
+            let n_eq = self.layout.n_eq;
+            for (r, (w, &b)) in self.working.iter_mut().zip(self.qp.constraints().1).enumerate() {
+                *w = r < n_eq || b <= 0.0;
+            }
+        }
+        self.hessian.set_working_set(&self.working);
         loop {
             let kkt = self.kkt();
             if kkt.satisfied(self.settings.tol) {
@@ -881,7 +922,11 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         self.f = self.f_trial;
         self.theta = self.theta_trial;
         self.step_length = alpha;
-        self.hessian.update_working_set(&self.z_rows, &self.s_rows);
+        let n_eq = self.layout.n_eq;
+        for (r, w) in self.working.iter_mut().enumerate() {
+            *w = r < n_eq || self.z_rows[r] > self.s_rows[r];
+        }
+        self.hessian.set_working_set(&self.working);
         let weight = if multipliers { alpha } else { 0.0 };
         for (v, &t) in self
             .lambda
@@ -932,6 +977,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             .saturating_sub(evaluation + qp + line_search);
         SqpResult {
             status,
+            active: ActiveSet::from_rows(&self.layout, &self.working),
             y: self.y,
             lambda: self.lambda,
             z_lo: self.z_lo,
