@@ -1,4 +1,5 @@
-"""Warm starts from a previous solution (primal-dual for IPOPT, primal otherwise), re-gridding
+"""Warm starts from a previous solution (primal-dual when the solver and rows match, primal
+otherwise), re-gridding
 across nodes and schemes, and the Replanner."""
 
 import copy
@@ -58,12 +59,63 @@ def test_structure_mismatch_falls_back_to_primal(one_obstacle):
     assert sol.success and sol.warm_start == "primal"
     assert "constraint rows differ" in sol.warm_start_note
     assert kkt_residual(sol) < 1e-5
-    # SQP multipliers are not IPOPT's; an SQP run cannot take multipliers yet.
+    # Multipliers pass only between runs of the same solver (IPOPT's are never exactly
+    # zero, so they name no working set for the SQP).
     sqp = rt.solve(one_obstacle.problem, nodes=NODES, solver="sqp", init=one_obstacle)
-    assert sqp.success and sqp.warm_start == "primal" and "SQP" in sqp.warm_start_note
+    assert sqp.success and sqp.warm_start == "primal" and "ipopt's" in sqp.warm_start_note
     again = rt.solve(one_obstacle.problem, nodes=NODES, init=sqp)
     assert again.success and again.warm_start == "primal" and "sqp" in again.warm_start_note
     assert again.objective == pytest.approx(one_obstacle.objective, rel=1e-6)
+
+
+@pytest.fixture(scope="module")
+def one_obstacle_sqp():
+    return rt.solve(rt.tasks.ballbot("one_obstacle"), nodes=NODES, solver="sqp")
+
+
+def test_sqp_dual_warm_start_beats_primal_only(one_obstacle_sqp):
+    base = one_obstacle_sqp
+    assert base.success and base.working_set is not None
+    constraints, variables = base.working_set
+    assert constraints.shape == (base.transcription.m,)
+    assert variables.shape == (base.transcription.n,)
+    problem = moved(base.problem, dx=0.05)
+    cold = rt.solve(problem, nodes=NODES, solver="sqp")
+    primal_only = copy.copy(base)
+    primal_only.multipliers = None
+    primal = rt.solve(problem, nodes=NODES, solver="sqp", init=primal_only)
+    warm = rt.solve(problem, nodes=NODES, solver="sqp", init=base)
+    assert (primal.warm_start, warm.warm_start) == ("primal", "primal_dual")
+    for sol in (cold, primal, warm):
+        assert sol.success
+        assert sol.objective == pytest.approx(cold.objective, rel=1e-6)
+        assert passes(sol) == passes(cold) == "R"
+        assert kkt_residual(sol) < 1e-5
+    # Loose inequalities, not pinned counts (they vary with CPU and BLAS): from the
+    # previous multipliers the first Hessian is the Lagrangian's and the first QP is
+    # solved on the previous working set, while a primal-only start has the objective's
+    # Hessian and an interior-point first QP.
+    assert warm.iterations < primal.iterations <= cold.iterations
+    assert warm.stats["qp_iterations"] <= primal.stats["qp_iterations"]
+    # The same NLP from its own solution: optimal at the start, or after one step.
+    again = rt.solve(base.problem, nodes=NODES, solver="sqp", init=base)
+    assert again.success and again.iterations <= 1
+    assert again.objective == pytest.approx(base.objective, rel=1e-9)
+    for a, b in zip(again.working_set, base.working_set, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_sqp_structure_mismatch_falls_back_to_primal(one_obstacle_sqp):
+    two = moved(one_obstacle_sqp.problem).replace(
+        obstacles=[*one_obstacle_sqp.problem.obstacles, (5.0, 5.0, 0.1)]
+    )
+    sol = rt.solve(two, nodes=NODES, solver="sqp", init=one_obstacle_sqp)
+    assert sol.success and sol.warm_start == "primal"
+    assert "constraint rows differ" in sol.warm_start_note
+    assert kkt_residual(sol) < 1e-5
+    back = rt.Solution.from_dict(one_obstacle_sqp.to_dict())
+    for a, b in zip(back.working_set, one_obstacle_sqp.working_set, strict=True):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_regrid_across_nodes_and_schemes(one_obstacle):
@@ -108,7 +160,7 @@ def test_replanner_after_a_push_and_a_moved_obstacle(solver):
     cx, cy, rho = problem.obstacles[0]
     sol = planner.replan(0.1, x_now, obstacles=[(cx + 0.05, cy, rho)])
     assert sol.success
-    assert sol.warm_start == ("primal_dual" if solver == "ipopt" else "primal")
+    assert sol.warm_start == "primal_dual"
     np.testing.assert_allclose(sol.x[0], x_now, rtol=0, atol=1e-9)
     assert sol.problem.obstacles == [(cx + 0.05, cy, rho)]
     assert sol.T <= first.T - 0.1 + 1e-6, "shrinking: the deadline stays"
@@ -216,7 +268,7 @@ def test_closed_loop_replans_after_a_push_on_a_mismatched_model():
         plan, replanner=planner, replan_every=0.5, disturbance={"state": push}, model=plant
     )
     once = rt.simulate(plan, rt.tvlqr(plan), disturbance={"state": push}, model=plant)
-    assert sim.ok and once.ok and all(r.warm_start == "primal" for r in sim.replans)
+    assert sim.ok and once.ok and all(r.warm_start == "primal_dual" for r in sim.replans)
     # The plan made once ends off the goal (TVLQR holds the plan's end against the wrong
     # model); replanning from the measured state steers back to the goal.
     assert sim.final_position_error < 0.5 * once.final_position_error

@@ -26,6 +26,7 @@ from .problem import Problem, _check_within
 from .solution import Solution
 from .solve import checked_settings, solve_transcribed, warm_duals
 from .solver_result import Duals
+from .sqp import reusable_solver
 
 HORIZONS = ("shrinking", "receding")
 # The shortest horizon a shrinking replan keeps, as a fraction of the task's shortest
@@ -99,6 +100,10 @@ class Replanner:
         self.obstacles: list[tuple[float, float, float]] = list(problem.obstacles)
         self.history: list[ReplanStep] = []
         self._t_last: float | None = None
+        # The SQP keeps its patterns, factorisations and QP solvers between replans.
+        self._sqp = (
+            reusable_solver(self.tol, self.max_iter, self.options) if solver == "sqp" else None
+        )
 
     def replan(
         self,
@@ -149,6 +154,7 @@ class Replanner:
             self.tol,
             self.max_iter,
             self.options,
+            self._sqp,
         )
         self._t_last = t_now
         if sol.success or prev is None:

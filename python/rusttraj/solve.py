@@ -102,9 +102,11 @@ def solve_transcribed(
     tol: float,
     max_iter: int,
     options: dict[str, Any],
+    sqp_solver: Any = None,
 ) -> Solution:
     """Solves the transcription `tr` of `problem` from `y0` (and the multipliers `duals`;
-    the SQP also takes their working set). `init_name` is "zero" or "linear" for a generated guess, else it names the
+    the SQP also takes their working set). `sqp_solver` is an SQP solver to reuse (see
+    `sqp.reusable_solver`). `init_name` is "zero" or "linear" for a generated guess, else it names the
     warm start ("incremental", "replan"); the Solution records it and the warm-start `note`.
     Arguments as checked by `checked_settings`."""
     if not np.all(np.isfinite(y0)):
@@ -121,7 +123,7 @@ def solve_transcribed(
     else:
         from .sqp import solve_sqp
 
-        result = solve_sqp(tr, y0, float(tol), int(max_iter), options, duals)
+        result = solve_sqp(tr, y0, float(tol), int(max_iter), options, duals, sqp_solver)
     y, objective = _within_bounds(tr, result.y, result.objective)
     if init_name in INITS:
         warm = "none"

@@ -11,6 +11,12 @@ from . import _core
 from .solver_result import Duals, SolverResult
 
 
+def reusable_solver(tol: float, max_iter: int, options: dict[str, Any]) -> Any:
+    """An SQP solver with these settings that keeps its patterns, symbolic factorisations
+    and QP solvers from one solve to the next of NLPs with the same structure."""
+    return _core.SqpSolver({"tol": tol, "max_iter": max_iter, **options})
+
+
 def solve_sqp(
     tr: Any,
     y0: np.ndarray,
@@ -18,10 +24,13 @@ def solve_sqp(
     max_iter: int,
     options: dict[str, Any],
     duals: Duals | None = None,
+    solver: Any = None,
 ) -> SolverResult:
     """Runs the SQP from `y0` and, if given, the multipliers and working set `duals` (its
-    first Hessian and first QP are then the previous solve's). Never raises for a solver
-    failure; raises ValueError for a bad option (naming it and the allowed values)."""
+    first Hessian and first QP are then the previous solve's). `solver` is a
+    `_core.SqpSolver` made by `reusable_solver` with the same settings, to reuse across
+    solves of one NLP structure (None makes a new one). Never raises for a solver failure;
+    raises ValueError for a bad option (naming it and the allowed values)."""
     settings = {"tol": tol, "max_iter": max_iter, **options}
     warm = None
     if duals is not None:
@@ -32,7 +41,11 @@ def solve_sqp(
             *(None if a is None else np.asarray(a, dtype=np.int8).tolist() for a in active),
         )
     t0 = time.perf_counter()
-    r = _core.solve_sqp(tr, np.asarray(y0, dtype=np.float64).tolist(), settings, warm)
+    y0_list = np.asarray(y0, dtype=np.float64).tolist()
+    if solver is None:
+        r = _core.solve_sqp(tr, y0_list, settings, warm)
+    else:
+        r = solver.solve(tr, y0_list, warm)
     wall = time.perf_counter() - t0
     parts = {
         "evaluation": r["time_evaluation"],

@@ -8,7 +8,7 @@ use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
 use rusttraj_sqp::{ActiveSet, OptionValue, SqpSettings, SqpSolver, WarmStart};
 use rusttraj_transcription::Nlp;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 fn option_value(name: &str, value: &Bound<'_, PyAny>) -> PyResult<OptionValue> {
     if value.is_instance_of::<PyBool>() {
@@ -89,6 +89,42 @@ impl PySqpWarmStart {
     }
 }
 
+/// An SQP solver with fixed `options` (settings by name) that keeps what it built from
+/// the last NLP's structure: a repeated solve of an NLP with the same structure (a replan)
+/// skips the pattern analysis and symbolic factorisations.
+#[pyclass(name = "SqpSolver", module = "rusttraj._core")]
+pub struct PySqpSolver {
+    // A Mutex makes the solver (whose iteration callback is Send, not Sync) shareable as
+    // a Python object; `solve` takes `&mut self`, so the lock is never contended.
+    inner: Mutex<SqpSolver>,
+}
+
+#[pymethods]
+impl PySqpSolver {
+    #[new]
+    fn new(options: &Bound<'_, PyDict>) -> PyResult<Self> {
+        Ok(Self {
+            inner: Mutex::new(solver_from(options)?),
+        })
+    }
+
+    /// Solves `tr` from `y0` (and `warm`), as `solve_sqp` does.
+    #[pyo3(signature = (tr, y0, warm=None))]
+    fn solve<'py>(
+        &mut self,
+        py: Python<'py>,
+        tr: PyRefMut<'py, PyTranscription>,
+        y0: Vec<f64>,
+        warm: Option<PyRef<'py, PySqpWarmStart>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let solver = self
+            .inner
+            .get_mut()
+            .map_err(|_| PyValueError::new_err("SqpSolver: a previous solve panicked"))?;
+        run(py, solver, tr, y0, warm)
+    }
+}
+
 /// Solves `tr` with the Rust SQP from `y0` (and the multipliers and working set of `warm`);
 /// `options` are SQP settings by name. Returns a dict of results. The GIL is released
 /// during the solve; Ctrl-C (checked once per major iteration) ends it with status
@@ -97,9 +133,20 @@ impl PySqpWarmStart {
 #[pyo3(signature = (tr, y0, options, warm=None))]
 pub fn solve_sqp<'py>(
     py: Python<'py>,
-    mut tr: PyRefMut<'py, PyTranscription>,
+    tr: PyRefMut<'py, PyTranscription>,
     y0: Vec<f64>,
     options: &Bound<'py, PyDict>,
+    warm: Option<PyRef<'py, PySqpWarmStart>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let mut solver = solver_from(options)?;
+    run(py, &mut solver, tr, y0, warm)
+}
+
+fn run<'py>(
+    py: Python<'py>,
+    solver: &mut SqpSolver,
+    mut tr: PyRefMut<'py, PyTranscription>,
+    y0: Vec<f64>,
     warm: Option<PyRef<'py, PySqpWarmStart>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     if y0.len() != tr.inner.n() {
@@ -109,7 +156,6 @@ pub fn solve_sqp<'py>(
             y0.len()
         )));
     }
-    let mut solver = solver_from(options)?;
     let interrupted = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&interrupted);
     solver.set_callback(move |_info| {
@@ -130,7 +176,10 @@ pub fn solve_sqp<'py>(
     out.set_item("lambda", result.lambda.into_pyarray(py))?;
     out.set_item("z_lo", result.z_lo.into_pyarray(py))?;
     out.set_item("z_hi", result.z_hi.into_pyarray(py))?;
-    out.set_item("active_constraints", result.active.constraints.into_pyarray(py))?;
+    out.set_item(
+        "active_constraints",
+        result.active.constraints.into_pyarray(py),
+    )?;
     out.set_item("active_variables", result.active.variables.into_pyarray(py))?;
     out.set_item("objective", result.objective)?;
     out.set_item("iterations", result.stats.iterations)?;

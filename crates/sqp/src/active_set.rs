@@ -176,7 +176,9 @@ impl ActiveSetQp {
     /// always): a warm start from a previous solve.
     pub(crate) fn predict_rows(&mut self, rows: &[bool]) {
         let n_eq = self.n_eq;
-        let active = self.predicted.get_or_insert_with(|| vec![false; rows.len()]);
+        let active = self
+            .predicted
+            .get_or_insert_with(|| vec![false; rows.len()]);
         for (r, (a, &w)) in active.iter_mut().zip(rows).enumerate() {
             *a = r < n_eq || w;
         }

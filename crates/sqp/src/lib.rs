@@ -39,6 +39,7 @@ mod result;
 mod settings;
 mod solver;
 mod warm;
+mod workspace;
 
 pub use error::SqpError;
 pub use kkt::KktResiduals;

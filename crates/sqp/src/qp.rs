@@ -242,6 +242,19 @@ impl QpSubproblem {
         }
     }
 
+    /// Prepares a reused QP for a new solve: zero counters and time, no predicted active
+    /// set (the symbolic factorisation and the Clarabel solvers are kept).
+    pub(crate) fn start_solve(&mut self) {
+        self.elapsed = Duration::ZERO;
+        self.iterations = 0;
+        self.solves = 0;
+        if let Some(active_set) = self.active_set.as_mut() {
+            active_set.forget();
+            active_set.factorizations = 0;
+            active_set.solves = 0;
+        }
+    }
+
     /// Predicts the next QP's active set as the working set `rows` (see
     /// [`ActiveSetQp::predict_rows`]); no effect without the active-set solve.
     pub(crate) fn predict(&mut self, rows: &[bool]) {

@@ -28,6 +28,7 @@ use crate::qp::{constraint_matrix, QpOutcome, QpSubproblem};
 use crate::result::{IterationInfo, SolveStats, SqpResult, Status, TimeBreakdown};
 use crate::settings::{Globalization, SqpSettings};
 use crate::warm::{ActiveSet, WarmStart};
+use crate::workspace::Workspace;
 use rusttraj_transcription::Nlp;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -89,11 +90,14 @@ const RESTORATION_NEAR_STATIONARY: f64 = 1e-3;
 /// An iteration callback: receives the progress report, returns false to stop the solve.
 pub type IterationCallback = Box<dyn FnMut(&IterationInfo) -> bool + Send>;
 
-/// SQP solver for any [`Nlp`]; reusable across problems.
+/// SQP solver for any [`Nlp`]; reusable across problems. It keeps what it built from the
+/// last NLP's structure (patterns, symbolic factorisations, the QP solvers), so the next
+/// solve of an NLP with the same structure starts without that setup.
 pub struct SqpSolver {
     settings: SqpSettings,
     interrupt: Option<Arc<AtomicBool>>,
     callback: Option<IterationCallback>,
+    workspace: Option<Workspace>,
 }
 
 impl SqpSolver {
@@ -104,6 +108,7 @@ impl SqpSolver {
             settings,
             interrupt: None,
             callback: None,
+            workspace: None,
         })
     }
 
@@ -143,12 +148,14 @@ impl SqpSolver {
         warm: Option<&WarmStart>,
     ) -> Result<SqpResult, SqpError> {
         let start = Instant::now();
-        let mut run = Run::new(&self.settings, nlp, y0, warm)?;
+        let mut run = Run::new(&self.settings, nlp, y0, warm, self.workspace.take())?;
         let deadline = Duration::try_from_secs_f64(self.settings.max_wall_time)
             .ok()
             .and_then(|limit| start.checked_add(limit));
         let status = run.iterate(deadline, self.interrupt.as_deref(), self.callback.as_mut());
-        Ok(run.finish(status, start))
+        let (result, workspace) = run.finish(status, start);
+        self.workspace = Some(workspace);
+        Ok(result)
     }
 }
 
@@ -190,6 +197,8 @@ struct Run<'a, N: Nlp + ?Sized> {
     eval: Evaluator<'a, N>,
     layout: Layout,
     jac: CooPattern,
+    hess_rows: Vec<usize>,
+    hess_cols: Vec<usize>,
     hessian: HessianModel,
     qp: QpSubproblem,
     penalty: Penalty,
@@ -251,6 +260,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         nlp: &'a mut N,
         y0: &[f64],
         warm: Option<&WarmStart>,
+        cached: Option<Workspace>,
     ) -> Result<Self, SqpError> {
         let (n, m) = (nlp.n(), nlp.m());
         if let Some(warm) = warm {
@@ -278,17 +288,27 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                 rows[k], cols[k]
             )));
         }
-        let jac = CooPattern {
-            rows: rows.to_vec(),
-            cols: cols.to_vec(),
-        };
-        let constraint_matrix = constraint_matrix(&layout, &jac.rows, &jac.cols);
         let (h_rows, h_cols) = nlp.hessian_structure();
-        let hessian =
-            HessianModel::new(settings, h_rows, h_cols, &constraint_matrix.0, layout.n_eq)?;
-        let (p_colptr, p_rowval) = hessian.pattern();
+        let (jac, hess_rows, hess_cols, hessian, mut qp) = match cached {
+            Some(ws) if ws.fits(&layout, (rows, cols), (h_rows, h_cols)) => {
+                (ws.jac, ws.hess_rows, ws.hess_cols, ws.hessian, ws.qp)
+            }
+            _ => {
+                let jac = CooPattern {
+                    rows: rows.to_vec(),
+                    cols: cols.to_vec(),
+                };
+                let constraint_matrix = constraint_matrix(&layout, &jac.rows, &jac.cols);
+                let hessian =
+                    HessianModel::new(settings, h_rows, h_cols, &constraint_matrix.0, layout.n_eq)?;
+                let (p_colptr, p_rowval) = hessian.pattern();
+                let qp =
+                    QpSubproblem::new(&layout, p_colptr, p_rowval, constraint_matrix, settings);
+                (jac, h_rows.to_vec(), h_cols.to_vec(), hessian, qp)
+            }
+        };
+        qp.start_solve();
         let n_rows = layout.n_rows;
-        let qp = QpSubproblem::new(&layout, p_colptr, p_rowval, constraint_matrix, settings);
         let mut y = y0.to_vec();
         layout.project(&mut y);
         let mut working = vec![false; n_rows];
@@ -302,6 +322,8 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             eval: Evaluator::new(nlp),
             layout,
             jac,
+            hess_rows,
+            hess_cols,
             hessian,
             qp,
             penalty: Penalty::new(settings.penalty_init, settings.penalty_max),
@@ -323,8 +345,14 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             grad: vec![0.0; n],
             jac_vals: vec![0.0; nnz],
             lambda: warm.map_or_else(|| vec![0.0; m], |w| w.lambda.clone()),
-            z_lo: warm.map_or_else(|| vec![0.0; n], |w| w.z_lo.iter().map(|v| v.max(0.0)).collect()),
-            z_hi: warm.map_or_else(|| vec![0.0; n], |w| w.z_hi.iter().map(|v| v.max(0.0)).collect()),
+            z_lo: warm.map_or_else(
+                || vec![0.0; n],
+                |w| w.z_lo.iter().map(|v| v.max(0.0)).collect(),
+            ),
+            z_hi: warm.map_or_else(
+                || vec![0.0; n],
+                |w| w.z_hi.iter().map(|v| v.max(0.0)).collect(),
+            ),
             lambda_qp: vec![0.0; m],
             z_lo_qp: vec![0.0; n],
             z_hi_qp: vec![0.0; n],
@@ -366,7 +394,12 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         } else {
             // The first working set: equality rows and rows violated or tight at `y0`.
             let n_eq = self.layout.n_eq;
-            for (r, (w, &b)) in self.working.iter_mut().zip(self.qp.constraints().1).enumerate() {
+            for (r, (w, &b)) in self
+                .working
+                .iter_mut()
+                .zip(self.qp.constraints().1)
+                .enumerate()
+            {
                 *w = r < n_eq || b <= 0.0;
             }
         }
@@ -966,7 +999,8 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         Ok(())
     }
 
-    fn finish(mut self, status: Status, start: Instant) -> SqpResult {
+    /// The result, and the structure-dependent parts for the next solve.
+    fn finish(mut self, status: Status, start: Instant) -> (SqpResult, Workspace) {
         let kkt = self.kkt();
         let evaluation = self.eval.elapsed;
         let qp = self.qp.elapsed;
@@ -975,7 +1009,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         let other = start
             .elapsed()
             .saturating_sub(evaluation + qp + line_search);
-        SqpResult {
+        let result = SqpResult {
             status,
             active: ActiveSet::from_rows(&self.layout, &self.working),
             y: self.y,
@@ -997,7 +1031,16 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                     other,
                 },
             },
-        }
+        };
+        let workspace = Workspace {
+            layout: self.layout,
+            jac: self.jac,
+            hess_rows: self.hess_rows,
+            hess_cols: self.hess_cols,
+            hessian: self.hessian,
+            qp: self.qp,
+        };
+        (result, workspace)
     }
 }
 
