@@ -5,11 +5,13 @@ previous plan.
     plan = planner.replan(0.0, x_now)                     # the first plan (cold)
     plan = planner.replan(0.1, x_now, obstacles=moved)    # later: warm re-solves
 
-Each replan builds the task and its transcription anew (the Rust problem takes `x_init`
-and the obstacles only at construction; `setup_time` of each plan is that cost) and starts from the previous plan shifted to the new time: its own
-interpolant sampled over the new horizon, dT included, with node 0 at `x_now`. IPOPT also
-starts from the previous multipliers (the constraint rows keep their layout when the
-nodes and the number of obstacles stay the same).
+Each replan builds the task anew (a small Python and Rust object) and re-makes the last
+transcription with its values, keeping its sparsity patterns (`setup_time` of each plan
+is that cost); it starts from the previous plan shifted to the new time: its own
+interpolant sampled over the new horizon, dT included, with node 0 at `x_now`, and from
+the previous multipliers (and the SQP's working set) when the constraint rows keep their
+layout (the nodes and the number of obstacles stay the same). The SQP solver lives as
+long as the Replanner and keeps its patterns and symbolic factorisations.
 """
 
 from __future__ import annotations
@@ -100,6 +102,7 @@ class Replanner:
         self.obstacles: list[tuple[float, float, float]] = list(problem.obstacles)
         self.history: list[ReplanStep] = []
         self._t_last: float | None = None
+        self._tr: Any = None
         # The SQP keeps its patterns, factorisations and QP solvers between replans.
         self._sqp = (
             reusable_solver(self.tol, self.max_iter, self.options) if solver == "sqp" else None
@@ -133,7 +136,7 @@ class Replanner:
             self.t_start = t_now
         t0 = time.perf_counter()
         problem = self._problem_at(t_now, x_now)
-        tr = problem.transcribe(self.scheme, self.nodes)
+        tr = self._transcribe(problem)
         setup_time = time.perf_counter() - t0
         if prev is None or self.t_plan is None:
             y0 = np.asarray(tr.initial_guess("linear"))
@@ -182,7 +185,7 @@ class Replanner:
         x_now = vector(x_now, "x_now", self.problem.model.nx)
         problem = self._problem_at(float(t_now), x_now)
         y = self._shifted(prev, float(t_now) - t_plan, problem, x_now)
-        tr = problem.transcribe(self.scheme, self.nodes)
+        tr = self._transcribe(problem)
         sol = Solution(
             problem=problem,
             scheme=self.scheme,
@@ -198,9 +201,19 @@ class Replanner:
             init="replan",
             warm_start="primal",
             warm_start_note="the last successful plan, shifted, not re-solved",
+            tr=tr,
         )
-        sol._tr = tr
         return sol
+
+    def _transcribe(self, problem: Problem) -> Any:
+        """The NLP of `problem`: the last replan's transcription with the new values
+        (moved obstacles, new initial state and duration bounds) and its patterns kept,
+        or, when the structure changed (an obstacle added or removed), a new one."""
+        tr = None if self._tr is None else self._tr.with_problem(problem._core)
+        if tr is None:
+            tr = problem.transcribe(self.scheme, self.nodes)
+        self._tr = tr
+        return tr
 
     def _problem_at(self, t_now: float, x_now: np.ndarray) -> Problem:
         """The task from `x_now` at `t_now`, with the current obstacles and, for a shrinking

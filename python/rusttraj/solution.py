@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field
 from os import PathLike
 from typing import Any
 
@@ -45,8 +45,11 @@ class Solution:
     warm_start: str = "none"
     warm_start_note: str = ""
     working_set: tuple[np.ndarray, np.ndarray] | None = None
+    tr: InitVar[Any] = None
+    """The transcription solved, if at hand (else it is built from the problem)."""
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, tr: Any) -> None:
+        self._tr = tr
         self.y = np.asarray(self.y, dtype=np.float64)
         tr = self.transcription
         if self.y.shape != (tr.n,):

@@ -149,8 +149,8 @@ def solve_transcribed(
         warm_start=warm,
         warm_start_note=note,
         working_set=result.working_set,
+        tr=tr,
     )
-    sol._tr = tr
     return sol
 
 

@@ -1,6 +1,7 @@
 //! `_core.Transcription`: a transcribed problem, evaluated from Python into caller-owned
 //! numpy buffers (one Rust call per solver callback, no Python loop over nodes).
 
+use crate::problem::PyProblem;
 use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadwriteArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -38,6 +39,17 @@ fn writable<'py>(out: &Bound<'py, PyArray1<f64>>) -> PyResult<PyReadwriteArray1<
 
 #[pymethods]
 impl PyTranscription {
+    /// This transcription for `problem` with every pattern kept, if `problem` has the same
+    /// structure (model object, terminal kind, number of obstacles, bounds given or not);
+    /// else None. Only values change: a replan's moved obstacles and new initial state.
+    fn with_problem(&self, problem: PyRef<'_, PyProblem>) -> PyResult<Option<PyTranscription>> {
+        let inner = self
+            .inner
+            .with_problem(problem.inner.clone())
+            .map_err(value_error)?;
+        Ok(inner.map(|inner| PyTranscription { inner }))
+    }
+
     /// Number of variables.
     #[getter]
     fn n(&self) -> usize {

@@ -19,6 +19,7 @@ use crate::problem::{Problem, ProblemError, Terminal};
 use crate::scheme::{Guess, Scheme};
 use crate::sizes::{Shape, Sizes};
 use std::collections::HashMap;
+use std::sync::Arc;
 
 /// Scratch space reused by every evaluation (no allocation per call).
 #[derive(Debug, Clone, Default)]
@@ -490,6 +491,36 @@ impl Transcription {
             c[q * w + w - 1] = q < nx;
         }
         c
+    }
+
+    /// This transcription for `problem`, keeping every pattern: `None` unless `problem`
+    /// has this one's structure (the same model object, terminal kind, number of
+    /// obstacles, and state and input bounds given or not). Only values differ: initial and goal states, weights, duration bounds,
+    /// obstacle positions and radii, state and input bounds. Errors for an invalid
+    /// `problem`. Cheaper than [`Transcription::new`] by the pattern analysis.
+    pub fn with_problem(&self, problem: Problem) -> Result<Option<Self>, ProblemError> {
+        problem.validate()?;
+        let same_model = std::ptr::eq(
+            Arc::as_ptr(&self.problem.model) as *const (),
+            Arc::as_ptr(&problem.model) as *const (),
+        );
+        if !same_model
+            || self.problem.terminal != problem.terminal
+            || self.problem.obstacles.len() != problem.obstacles.len()
+            || self.problem.state_bounds.is_some() != problem.state_bounds.is_some()
+            || self.problem.input_bounds.is_some() != problem.input_bounds.is_some()
+        {
+            return Ok(None);
+        }
+        let mut t = Self {
+            problem,
+            ..self.clone()
+        };
+        // Values cached for the old problem are not reused.
+        t.scratch.nodes_at.level = Level::Nothing;
+        t.scratch.mid_at.level = Level::Nothing;
+        t.set_bounds();
+        Ok(Some(t))
     }
 
     /// The problem this NLP transcribes.

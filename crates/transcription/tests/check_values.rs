@@ -309,3 +309,36 @@ fn cost_quadratures_are_exact_for_their_polynomial_degree() {
     y[t.dt_index()] = 0.25;
     assert!(close(t.objective(&y), 1.0 / 3.0 + 1.0, 1e-14));
 }
+
+/// A transcription re-made for moved obstacles and a new initial state and duration
+/// evaluates exactly as one built from scratch; another structure is refused.
+#[test]
+fn with_problem_matches_a_new_transcription() {
+    let base = tasks::ballbot(Ballbot::default(), "one_obstacle").unwrap();
+    let tr = Transcription::new(base.clone(), Scheme::HermiteSimpson, 12).unwrap();
+    let mut moved = base.clone();
+    moved.obstacles[0].center[0] += 0.05;
+    moved.obstacles[0].center[1] -= 0.03;
+    moved.x_init[1] = 0.2;
+    moved.t_bounds = (0.8, 3.0);
+    let mut fresh = Transcription::new(moved.clone(), Scheme::HermiteSimpson, 12).unwrap();
+    let mut reused = tr.with_problem(moved.clone()).unwrap().unwrap();
+    assert_eq!(reused.variable_bounds(), fresh.variable_bounds());
+    assert_eq!(reused.constraint_bounds(), fresh.constraint_bounds());
+    let mut rng = common::Lcg(7);
+    let y = common::noisy_point(&fresh, &mut rng, 0.1);
+    let (mut g1, mut g2) = (vec![0.0; fresh.m()], vec![0.0; fresh.m()]);
+    fresh.constraints(&y, &mut g1);
+    reused.constraints(&y, &mut g2);
+    assert_eq!(g1, g2);
+    assert_eq!(fresh.objective(&y), reused.objective(&y));
+    let mut two = base.clone();
+    two.obstacles.push(two.obstacles[0]);
+    assert!(tr.with_problem(two).unwrap().is_none());
+    let mut other_model = base.clone();
+    other_model.model = Arc::new(Ballbot::default());
+    assert!(tr.with_problem(other_model).unwrap().is_none());
+    let mut bad = base;
+    bad.x_init[0] = f64::NAN;
+    assert!(tr.with_problem(bad).is_err());
+}
