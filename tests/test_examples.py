@@ -17,7 +17,7 @@ def load(name):
     return runpy.run_path(str(EXAMPLES / f"{name}.py"), run_name=f"example_{name}")
 
 
-@pytest.mark.parametrize("name", ["cartpole_swing_up", "unicycle_parking"])
+@pytest.mark.parametrize("name", ["cartpole_swing_up", "unicycle_parking", "brachistochrone"])
 def test_example_runs_as_a_script(name, monkeypatch, capsys):
     monkeypatch.setattr(sys, "argv", [name])
     runpy.run_path(str(EXAMPLES / f"{name}.py"), run_name="__main__")
@@ -49,3 +49,16 @@ def test_unicycle_parks_clear_of_the_obstacles(solver):
     ]
     assert min(e.min() for e in edge) >= -1e-6
     assert min(e.min() for e in edge) <= 1e-4
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "sqp"])
+def test_brachistochrone_reaches_the_known_minimum_time(solver):
+    ex = load("brachistochrone")
+    sol = ex["plan"](solver, nodes=50)
+    assert sol.success, sol.status
+    assert abs(sol.T - ex["T_STAR"]) <= 1e-3
+    assert sol.objective == pytest.approx(sol.T, abs=1e-9)  # the cost is T itself
+    np.testing.assert_allclose(sol.x[-1, :2], ex["GOAL"][:2], atol=1e-8)
+    # The final speed is free; without friction it is the energy-conserving one.
+    drop = ex["START"][1] - sol.x[-1, 1]
+    assert sol.x[-1, 2] == pytest.approx(np.sqrt(2 * ex["G"] * drop), rel=1e-4)

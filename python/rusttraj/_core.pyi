@@ -98,6 +98,13 @@ class Model:
 
 Bounds = tuple[list[float], list[float]] | None
 
+class TermFunction:
+    def __init__(self, name: str, value: Tape, jacobian: Tape, hessian: Tape) -> None: ...
+    @property
+    def n_in(self) -> int: ...
+    @property
+    def n_out(self) -> int: ...
+
 class Problem:
     def __init__(
         self,
@@ -113,6 +120,9 @@ class Problem:
         input_bounds: Bounds,
         terminal: str,
         t_init: float,
+        running_cost: TermFunction | None = None,
+        terminal_cost: TermFunction | None = None,
+        path_constraints: tuple[TermFunction, list[float], list[float]] | None = None,
     ) -> None: ...
     @staticmethod
     def task(model: Model, name: str) -> Problem: ...

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -10,6 +10,7 @@ import numpy as np
 from . import _core
 from ._validate import as_float_array, choice, finite, vector
 from .models import Ballbot, Model, Quadrotor, built_in
+from .problem_terms import TracedTerm, traced
 
 Bounds = tuple[np.ndarray, np.ndarray]
 
@@ -47,13 +48,23 @@ def _bounds(value: Any, name: str, n: int) -> Bounds | None:
     return lo, hi
 
 
+def _goal(value: Any, n: int) -> np.ndarray:
+    """The goal state: finite entries, or NaN for a free final state component."""
+    arr = as_float_array(value, "x_goal")
+    if arr.shape != (n,):
+        raise ValueError(f"x_goal: expected shape ({n},), got {arr.shape}")
+    if np.any(np.isinf(arr)):
+        raise ValueError("x_goal: values must be finite, or NaN for a free final state")
+    return arr
+
+
 def _check_within(name: str, x: np.ndarray, bounds: Bounds | None, names: list[str]) -> None:
     """The fixed boundary state `x` must satisfy the state bounds, which also hold at the
-    node where the NLP pins it."""
+    node where the NLP pins it (NaN, free, goal components are not pinned)."""
     if bounds is None:
         return
     lo, hi = bounds
-    outside = ~((lo <= x) & (x <= hi))
+    outside = (lo > x) | (x > hi)
     if np.any(outside):
         i = int(np.argmax(outside))
         raise ValueError(
@@ -63,9 +74,18 @@ def _check_within(name: str, x: np.ndarray, bounds: Bounds | None, names: list[s
 
 
 class Problem:
-    """A motion task: minimise the integral of `x'Qx + u'Ru` from `x_init` to the hard goal
-    `x_goal` with duration `T` in `t_bounds`, outside circular obstacles `(cx, cy, rho)` on
-    the model's planar position (kept out to `rho + clearance`), within optional bounds.
+    """A motion task: minimise the integral of `x'Qx + u'Ru` (plus `running_cost`) plus
+    `terminal_cost` from `x_init` to the hard goal `x_goal` with duration `T` in `t_bounds`,
+    outside circular obstacles `(cx, cy, rho)` on the model's planar position (kept out to
+    `rho + clearance`), within optional bounds and `path_constraints`.
+
+    `Q` and `R` are diagonal weights (default zero). The general terms are Python callables
+    on CasADi SX symbols, traced once and evaluated in Rust with exact derivatives:
+    `running_cost=lambda x, u: ...` (a scalar, quadratured by each scheme like `x'Qx +
+    u'Ru`), `terminal_cost=lambda x, T: ...` (a scalar; `lambda x, T: T` is minimum time),
+    `path_constraints=[(lambda x, u: h, lo, hi), ...]` (`lo <= h <= hi` at every node, `h`
+    a scalar or vector, the bounds scalars or vectors, +-inf for none). NaN entries of
+    `x_goal` are free final states.
 
     `clearance` defaults to the model's (`model.facts.clearance`: the ballbot's ball radius,
     the quadrotor's 0.25 m safety margin, 0 for a user model). `terminal` is "constraint" (goal as constraint rows)
@@ -78,8 +98,8 @@ class Problem:
         model: Model,
         x_init: Any,
         x_goal: Any,
-        Q: Any,
-        R: Any,
+        Q: Any = None,
+        R: Any = None,
         t_bounds: Sequence[float] = (1.0, 3.5),
         obstacles: Sequence[Sequence[float]] = (),
         state_bounds: Any = None,
@@ -88,6 +108,9 @@ class Problem:
         terminal: str = "constraint",
         t_init: float | None = None,
         name: str = "custom",
+        running_cost: Callable[[Any, Any], Any] | TracedTerm | None = None,
+        terminal_cost: Callable[[Any, Any], Any] | TracedTerm | None = None,
+        path_constraints: Sequence[tuple[Any, Any, Any]] | TracedTerm | None = None,
     ) -> None:
         if not isinstance(model, Model):
             raise TypeError(
@@ -98,9 +121,9 @@ class Problem:
         self.model = model
         self.name = name
         self.x_init = vector(x_init, "x_init", nx)
-        self.x_goal = vector(x_goal, "x_goal", nx)
-        self.Q = _diag(Q, "Q", nx)
-        self.R = _diag(R, "R", nu)
+        self.x_goal = _goal(x_goal, nx)
+        self.Q = _diag(np.zeros(nx) if Q is None else Q, "Q", nx)
+        self.R = _diag(np.zeros(nu) if R is None else R, "R", nu)
         tb = finite(as_float_array(t_bounds, "t_bounds"), "t_bounds")
         if tb.shape != (2,) or not 0 < tb[0] <= tb[1]:
             raise ValueError(f"t_bounds: expected (min, max) with 0 < min <= max, got {t_bounds}")
@@ -124,6 +147,9 @@ class Problem:
         if not np.isfinite(t_init) or t_init <= 0:
             raise ValueError(f"t_init: expected a finite positive duration, got {t_init}")
         self.t_init = float(t_init)
+        self.running_cost = traced(running_cost, "running_cost", nx, nu)
+        self.terminal_cost = traced(terminal_cost, "terminal_cost", nx, nu)
+        self.path_constraints = traced(path_constraints, "path_constraints", nx, nu)
         self._core = self._rust_problem()
 
     def _rust_problem(self) -> _core.Problem:
@@ -145,6 +171,15 @@ class Problem:
             bounds[1],
             self.terminal,
             self.t_init,
+            running_cost=None if self.running_cost is None else self.running_cost.build(),
+            terminal_cost=None if self.terminal_cost is None else self.terminal_cost.build(),
+            path_constraints=None
+            if self.path_constraints is None
+            else (
+                self.path_constraints.build(),
+                list(self.path_constraints.lo),
+                list(self.path_constraints.hi),
+            ),
         )
 
     def __getstate__(self) -> dict[str, Any]:
@@ -153,6 +188,8 @@ class Problem:
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
+        for term in ("running_cost", "terminal_cost", "path_constraints"):
+            state.setdefault(term, None)  # pickled before problems had general terms
         self.__dict__.update(state)
         self._core = self._rust_problem()
 
@@ -165,8 +202,25 @@ class Problem:
             raise ValueError(f"nodes: {nodes} nodes exceed any addressable size; use fewer nodes")
         return self._core.transcribe(scheme, int(nodes))
 
+    @property
+    def terms(self) -> list[str]:
+        """The names of the general terms this problem has (running_cost, ...)."""
+        return [
+            k
+            for k in ("running_cost", "terminal_cost", "path_constraints")
+            if getattr(self, k) is not None
+        ]
+
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-friendly description that `Problem.from_dict` rebuilds exactly."""
+        """A JSON-friendly description that `Problem.from_dict` rebuilds exactly. A problem
+        with general terms has none: they are expression graphs traced from Python
+        callables, which a dict of plain values cannot hold (pickle such a problem)."""
+        if self.terms:
+            raise ValueError(
+                f"to_dict: the problem has {', '.join(self.terms)}, traced from Python "
+                "callables into expression graphs that a dict of plain values cannot hold; "
+                "pickle the Problem instead (pickle keeps the traced terms)"
+            )
 
         def b(v: Bounds | None) -> Any:
             return None if v is None else [v[0].tolist(), v[1].tolist()]
@@ -211,6 +265,9 @@ class Problem:
             "terminal": self.terminal,
             "t_init": self.t_init,
             "name": self.name,
+            "running_cost": self.running_cost,
+            "terminal_cost": self.terminal_cost,
+            "path_constraints": self.path_constraints,
         }
         unknown = sorted(set(changes) - set(fields))
         if unknown:

@@ -22,7 +22,15 @@ import numpy as np
 
 from ._validate import as_float_array
 from .models import Ballbot, Model
-from .tvlqr import Controller, Piecewise, PlanTable, integrate_segments, plan_goal_input, tvlqr
+from .tvlqr import (
+    Controller,
+    Piecewise,
+    PlanTable,
+    integrate_segments,
+    plan_goal,
+    plan_goal_input,
+    tvlqr,
+)
 
 # Euler-angle models are singular at pitch = +-pi/2; a simulation in which one of the
 # model's tilt states (its facts' `tilt_states`: roll and pitch) passes FALL_ANGLE has
@@ -393,7 +401,7 @@ def _simulate_replanning(
     fail = None if last.failure_time is None else offset + last.failure_time
     status = last.status
     t_end = offset + last.t_end
-    x_goal = np.asarray(sol.problem.x_goal, dtype=np.float64)
+    x_goal = plan_goal(sol)
     reached = status == "ok" and bool(np.all(np.isfinite(last.x_end)))
     model = sol.problem.model
     pe = position(model, last.x_end[None])[0] if reached else None
@@ -437,7 +445,7 @@ def _finish(
     closed: bool,
 ) -> Simulation:
     model = sol.problem.model
-    x_goal = np.asarray(sol.problem.x_goal, dtype=np.float64)
+    x_goal = plan_goal(sol)
     xe_plan = sol.interpolate(np.array([min(t_end, float(sol.T))]))[0][0]
     pos = position(model, xs)
     pos_plan = position(model, x_plan)

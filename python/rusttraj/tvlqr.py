@@ -464,11 +464,20 @@ def goal_input(model: Model, x_goal: Any, u_guess: Any) -> np.ndarray:
     return np.asarray(u_guess, dtype=np.float64).copy()
 
 
+def plan_goal(sol: Any) -> np.ndarray:
+    """The goal state the plan `sol` reaches: its problem's `x_goal`, with the free (NaN)
+    components taken from the plan's final state."""
+    x_goal = np.asarray(sol.problem.x_goal, dtype=np.float64)
+    if not np.any(np.isnan(x_goal)):
+        return x_goal
+    return np.where(np.isnan(x_goal), sol.x[-1], x_goal)
+
+
 def plan_goal_input(sol: Any) -> np.ndarray:
     """`goal_input` at the plan's goal, starting from the model's rest input (zero for the
     ballbot, the hover thrust for the quadrotor)."""
     model = sol.problem.model
-    return goal_input(model, sol.problem.x_goal, np.asarray(model.facts.rest_input))
+    return goal_input(model, plan_goal(sol), np.asarray(model.facts.rest_input))
 
 
 def terminal_weight(sol: Any, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, str, np.ndarray]:
@@ -477,7 +486,7 @@ def terminal_weight(sol: Any, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray,
     fails. Returns the matrix, its source
     ("care" or "Q") and `u_goal`."""
     model = sol.problem.model
-    x_goal = np.asarray(sol.problem.x_goal, dtype=np.float64)
+    x_goal = plan_goal(sol)
     u_goal = plan_goal_input(sol)
     try:
         with warnings.catch_warnings(), np.errstate(all="ignore"):

@@ -12,6 +12,7 @@ mod problem;
 mod registry;
 mod sqp;
 mod tape;
+mod terms;
 
 /// The compiled core of rusttraj.
 #[pymodule]
@@ -23,6 +24,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<problem::PyProblem>()?;
     m.add_class::<sqp::PySqpWarmStart>()?;
     m.add_class::<sqp::PySqpSolver>()?;
+    m.add_class::<terms::PyTermFunction>()?;
     m.add_function(wrap_pyfunction!(sqp::solve_sqp, m)?)?;
     m.add_function(wrap_pyfunction!(ipopt::solve_ipopt_native, m)?)?;
     m.add_function(wrap_pyfunction!(sqp::check_sqp_options, m)?)?;

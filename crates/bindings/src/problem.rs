@@ -3,9 +3,12 @@
 
 use crate::model::Model;
 use crate::nlp::PyTranscription;
+use crate::terms::PyTermFunction;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use rusttraj_transcription::{Obstacle, Problem, Scheme, Terminal, Transcription};
+use rusttraj_transcription::{
+    Obstacle, PathConstraints, Problem, Scheme, Terminal, Terms, Transcription,
+};
 use std::sync::Arc;
 
 fn value_error(e: impl ToString) -> PyErr {
@@ -31,10 +34,13 @@ fn terminal_name(t: Terminal) -> &'static str {
 #[pymethods]
 impl PyProblem {
     /// The problem of `model` with these fields; every field is checked and errors name it.
-    /// `terminal` is "constraint" (goal as constraint rows) or "bounds" (fixed variables).
+    /// `terminal` is "constraint" (goal as constraint rows) or "bounds" (fixed variables);
+    /// NaN goal components are free. `running_cost` (of `z = (x, u)`, added to the
+    /// diagonal cost), `terminal_cost` (of `(x, T)`) and `path_constraints` (`(h, lo, hi)`,
+    /// `h` of `z`) are the optional general terms.
     #[new]
     #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (model, x_init, x_goal, q, r, t_bounds, obstacles, clearance, state_bounds, input_bounds, terminal, t_init))]
+    #[pyo3(signature = (model, x_init, x_goal, q, r, t_bounds, obstacles, clearance, state_bounds, input_bounds, terminal, t_init, running_cost=None, terminal_cost=None, path_constraints=None))]
     fn new(
         model: &Model,
         x_init: Vec<f64>,
@@ -48,6 +54,9 @@ impl PyProblem {
         input_bounds: Bounds,
         terminal: &str,
         t_init: f64,
+        running_cost: Option<PyRef<'_, PyTermFunction>>,
+        terminal_cost: Option<PyRef<'_, PyTermFunction>>,
+        path_constraints: Option<(PyRef<'_, PyTermFunction>, Vec<f64>, Vec<f64>)>,
     ) -> PyResult<Self> {
         let terminal = match terminal {
             "constraint" => Terminal::Constraint,
@@ -77,6 +86,17 @@ impl PyProblem {
             input_bounds,
             terminal,
             t_init,
+            terms: Terms {
+                running_cost: running_cost.map(|t| Arc::clone(&t.inner)),
+                terminal_cost: terminal_cost.map(|t| Arc::clone(&t.inner)),
+                path_constraints: path_constraints.map(|(h, lo, hi)| {
+                    Arc::new(PathConstraints {
+                        h: (*h.inner).clone(),
+                        lo,
+                        hi,
+                    })
+                }),
+            },
         };
         inner.validate().map_err(value_error)?;
         Ok(PyProblem { inner })

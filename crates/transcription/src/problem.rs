@@ -1,5 +1,6 @@
 //! The continuous optimal-control problem that a transcription discretises.
 
+use crate::terms::Terms;
 use rusttraj_dynamics::Dynamics;
 use std::fmt;
 use std::sync::Arc;
@@ -35,15 +36,17 @@ impl fmt::Display for ProblemError {
 
 impl std::error::Error for ProblemError {}
 
-/// A motion task: minimise `integral (x'Qx + u'Ru) dt` from a fixed initial state to a hard
-/// goal state within `[t_min, t_max]`, outside the obstacles and within the bounds.
+/// A motion task: minimise `integral (x'Qx + u'Ru + L(x, u)) dt + phi(x_N, T)` from a fixed
+/// initial state to a goal state (hard, except its NaN components, which are free) within
+/// `[t_min, t_max]`, outside the obstacles, within the bounds and the path constraints.
+/// `L`, `phi` and the path constraints are the optional [`Terms`].
 #[derive(Debug, Clone)]
 pub struct Problem {
     /// The robot model.
     pub model: Arc<dyn Dynamics>,
     /// Fixed initial state (imposed by variable bounds).
     pub x_init: Vec<f64>,
-    /// Goal state (hard terminal condition).
+    /// Goal state (hard terminal condition); NaN components are free.
     pub x_goal: Vec<f64>,
     /// Diagonal of the state weight `Q`.
     pub q_diag: Vec<f64>,
@@ -63,6 +66,8 @@ pub struct Problem {
     pub terminal: Terminal,
     /// Duration used by the `zero` and `linear` initial guesses.
     pub t_init: f64,
+    /// General running and terminal costs and path constraints.
+    pub terms: Terms,
 }
 
 fn check_len(name: &str, v: &[f64], n: usize) -> Result<(), ProblemError> {
@@ -109,8 +114,17 @@ impl Problem {
         let (nx, nu) = (self.model.nx(), self.model.nu());
         check_len("x_init", &self.x_init, nx)?;
         check_finite("x_init", &self.x_init)?;
-        check_len("x_goal", &self.x_goal, nx)?;
-        check_finite("x_goal", &self.x_goal)?;
+        if self.x_goal.len() != nx {
+            return Err(ProblemError(format!(
+                "x_goal: expected {nx} values, got {}",
+                self.x_goal.len()
+            )));
+        }
+        if self.x_goal.iter().any(|v| v.is_infinite()) {
+            return Err(ProblemError(
+                "x_goal: values must be finite, or NaN for a free final state".into(),
+            ));
+        }
         check_len("Q", &self.q_diag, nx)?;
         check_len("R", &self.r_diag, nu)?;
         for (name, d) in [("Q", &self.q_diag), ("R", &self.r_diag)] {
@@ -154,6 +168,7 @@ impl Problem {
         }
         check_bounds("state_bounds", &self.state_bounds, nx)?;
         check_bounds("input_bounds", &self.input_bounds, nu)?;
+        self.terms.validate(nx, nu)?;
         for (name, x) in [("x_init", &self.x_init), ("x_goal", &self.x_goal)] {
             self.check_within_state_bounds(name, x)?;
         }
@@ -166,7 +181,8 @@ impl Problem {
         let Some((lo, hi)) = &self.state_bounds else {
             return Ok(());
         };
-        if let Some(i) = (0..x.len()).find(|&i| !(lo[i] <= x[i] && x[i] <= hi[i])) {
+        // NaN (free) goal components are not checked.
+        if let Some(i) = (0..x.len()).find(|&i| lo[i] > x[i] || x[i] > hi[i]) {
             return Err(ProblemError(format!(
                 "{name}: component {i} ({}) = {} lies outside state_bounds [{}, {}]; \
                  widen state_bounds or move {name}",
@@ -177,6 +193,13 @@ impl Problem {
             )));
         }
         Ok(())
+    }
+
+    /// The goal components that are fixed (not NaN), in order.
+    pub fn fixed_goal(&self) -> Vec<usize> {
+        (0..self.x_goal.len())
+            .filter(|&i| !self.x_goal[i].is_nan())
+            .collect()
     }
 
     /// Squared keep-out radius of obstacle `o`: `(radius + clearance)^2`.

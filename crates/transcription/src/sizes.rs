@@ -36,6 +36,12 @@ pub(crate) struct Shape {
     pub node_hess_entries: usize,
     /// Lower-triangle entries of one interval's Hessian block.
     pub interval_hess_entries: usize,
+    /// Path-constraint rows per node.
+    pub path_rows: usize,
+    /// Structural entries of one node's path-constraint Jacobian.
+    pub path_entries: usize,
+    /// Lower-triangle entries of the terminal cost's Hessian.
+    pub terminal_hess_entries: usize,
 }
 
 /// Bytes per Hessian entry while the structure is built: row, column, one node or
@@ -74,14 +80,17 @@ impl Sizes {
         let m = intervals
             .checked_mul(s.nx)?
             .checked_add(s.terminal_rows)?
-            .checked_add(nodes.checked_mul(s.obstacles)?)?;
+            .checked_add(nodes.checked_mul(s.obstacles)?)?
+            .checked_add(nodes.checked_mul(s.path_rows)?)?;
         let jac_nnz = intervals
             .checked_mul(s.defect_entries)?
             .checked_add(s.terminal_rows)?
-            .checked_add(nodes.checked_mul(s.obstacles)?.checked_mul(2)?)?;
+            .checked_add(nodes.checked_mul(s.obstacles)?.checked_mul(2)?)?
+            .checked_add(nodes.checked_mul(s.path_entries)?)?;
         let hess_max = nodes
             .checked_mul(s.node_hess_entries)?
-            .checked_add(intervals.checked_mul(s.interval_hess_entries)?)?;
+            .checked_add(intervals.checked_mul(s.interval_hess_entries)?)?
+            .checked_add(s.terminal_hess_entries)?;
         // f, jac, mu, model Hessian at the nodes; z, f, jac, multipliers, model Hessian at
         // the midpoints; two cached points of n.
         let hess_block = s.nz.checked_mul(s.nz)?;
@@ -172,6 +181,9 @@ mod tests {
         defect_entries: 100,
         node_hess_entries: 50,
         interval_hess_entries: 300,
+        path_rows: 0,
+        path_entries: 0,
+        terminal_hess_entries: 0,
     };
 
     #[test]

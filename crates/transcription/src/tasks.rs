@@ -1,6 +1,7 @@
 //! The paper's tasks as named presets (docs/ballbot.md 6.5, docs/quadrotor.md 4).
 
 use crate::problem::{Obstacle, Problem, ProblemError, Terminal};
+use crate::terms::Terms;
 use rusttraj_dynamics::{Ballbot, Dynamics, Quadrotor};
 use std::sync::Arc;
 
@@ -59,6 +60,7 @@ pub fn ballbot(model: Ballbot, name: &str) -> Result<Problem, ProblemError> {
         input_bounds,
         terminal: Terminal::Constraint,
         t_init: 2.25,
+        terms: Terms::default(),
     })
 }
 
@@ -88,6 +90,7 @@ pub fn quadrotor(model: Quadrotor, name: &str) -> Result<Problem, ProblemError> 
         input_bounds: Some((vec![0.0; 4], vec![f_max; 4])),
         terminal: Terminal::Bounds,
         t_init: 5.0,
+        terms: Terms::default(),
     })
 }
 

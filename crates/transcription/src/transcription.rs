@@ -3,8 +3,9 @@
 //! Decision vector (docs/ballbot.md 6.1): `y = (x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, dT)`,
 //! nodes numbered from 0 here (node `k` is the spec's `k + 1`). Constraint rows, in order:
 //! the `N - 1` interval defects (`nx` rows each), the terminal rows `x_{N-1} - x_goal`
-//! (`nx` rows, only with [`Terminal::Constraint`]), and one obstacle row per node and
-//! obstacle, `|p_k - c|^2 >= (radius + clearance)^2`.
+//! (one per fixed, non-NaN goal component, only with [`Terminal::Constraint`]), one obstacle
+//! row per node and obstacle, `|p_k - c|^2 >= (radius + clearance)^2`, and the path
+//! constraints `lo <= h(z_k) <= hi` at every node (see `term_blocks`).
 //!
 //! Derivatives are assembled from small dense per-interval blocks (local variables
 //! `(z_k, z_{k+1}, dT)`, `z = (x, u)`) and scattered through index maps computed once.
@@ -20,6 +21,9 @@ use crate::scheme::{Guess, Scheme};
 use crate::sizes::{Shape, Sizes};
 use std::collections::HashMap;
 use std::sync::Arc;
+use term_blocks::TermBlocks;
+
+mod term_blocks;
 
 /// Scratch space reused by every evaluation (no allocation per call).
 #[derive(Debug, Clone, Default)]
@@ -144,6 +148,10 @@ pub struct Transcription {
     /// Structurally non-zero rows of each column of the midpoint's `H_g` (model Hessian
     /// plus cost diagonal).
     hg_cols: Vec<Vec<usize>>,
+    /// The goal components imposed at the last node (the others are free).
+    fixed_goal: Vec<usize>,
+    /// Structure and scratch space of the terminal cost and path constraints.
+    blocks: TermBlocks,
     scratch: Scratch,
 }
 
@@ -181,9 +189,12 @@ impl Transcription {
             interval_hess_map: vec![],
             c_cols: vec![],
             hg_cols: vec![],
+            fixed_goal: problem.fixed_goal(),
+            blocks: TermBlocks::default(),
             scratch: Scratch::default(),
             problem,
         };
+        t.blocks = TermBlocks::new(&t);
         t.defect_entries = t.defect_pattern();
         t.node_hess_entries = t.node_hessian_pattern();
         t.interval_hess_entries = t.interval_hessian_pattern();
@@ -196,6 +207,9 @@ impl Transcription {
             defect_entries: t.defect_entries.len(),
             node_hess_entries: t.node_hess_entries.len(),
             interval_hess_entries: t.interval_hess_entries.len(),
+            path_rows: t.problem.terms.path_rows(),
+            path_entries: t.blocks.path_entries.len(),
+            terminal_hess_entries: t.blocks.terminal_entries.len(),
         };
         let sizes = Sizes::new(&shape, nodes)?;
         t.allocate(&sizes)?;
@@ -205,10 +219,11 @@ impl Transcription {
         Ok(t)
     }
 
-    /// Constraint rows of the terminal condition: `nx` as rows, none as bounds.
+    /// Constraint rows of the terminal condition: one per fixed goal component as rows,
+    /// none as bounds.
     fn terminal_rows(&self) -> usize {
         if self.problem.terminal == Terminal::Constraint {
-            self.nx
+            self.fixed_goal.len()
         } else {
             0
         }
@@ -270,8 +285,10 @@ impl Transcription {
         self.y_hi[..nx].copy_from_slice(&p.x_init);
         if p.terminal == Terminal::Bounds {
             let base = (nodes - 1) * nz;
-            self.y_lo[base..base + nx].copy_from_slice(&p.x_goal);
-            self.y_hi[base..base + nx].copy_from_slice(&p.x_goal);
+            for &i in &self.fixed_goal {
+                self.y_lo[base + i] = p.x_goal[i];
+                self.y_hi[base + i] = p.x_goal[i];
+            }
         }
         let (t_min, t_max) = p.t_bounds;
         self.y_lo[self.n - 1] = t_min / (nodes - 1) as f64;
@@ -286,6 +303,13 @@ impl Transcription {
                 self.g_hi[r] = f64::INFINITY;
             }
         }
+        if let Some(path) = &p.terms.path_constraints {
+            let (nh, r0) = (path.h.n_out(), self.path_row0());
+            for k in 0..nodes {
+                self.g_lo[r0 + k * nh..r0 + (k + 1) * nh].copy_from_slice(&path.lo);
+                self.g_hi[r0 + k * nh..r0 + (k + 1) * nh].copy_from_slice(&path.hi);
+            }
+        }
     }
 
     fn terminal_row0(&self) -> usize {
@@ -293,12 +317,7 @@ impl Transcription {
     }
 
     fn obstacle_row0(&self) -> usize {
-        self.terminal_row0()
-            + if self.problem.terminal == Terminal::Constraint {
-                self.nx
-            } else {
-                0
-            }
+        self.terminal_row0() + self.terminal_rows()
     }
 
     /// Local column `l` of an interval block, as a global variable index.
@@ -349,33 +368,41 @@ impl Transcription {
         }
         if self.problem.terminal == Terminal::Constraint {
             let base = (self.nodes - 1) * nz;
-            for i in 0..nx {
-                self.jac_rows.push(self.terminal_row0() + i);
+            for (r, &i) in self.fixed_goal.iter().enumerate() {
+                self.jac_rows.push(self.terminal_row0() + r);
                 self.jac_cols.push(base + i);
             }
         }
-        let Some([(ix, _), (iy, _)]) = self.problem.model.planar_position() else {
-            return; // no obstacles (validated)
-        };
-        let no = self.problem.obstacles.len();
-        for k in 0..self.nodes {
-            for o in 0..no {
-                let r = self.obstacle_row0() + k * no + o;
-                for idx in [ix, iy] {
-                    self.jac_rows.push(r);
-                    self.jac_cols.push(k * nz + idx);
+        if let Some([(ix, _), (iy, _)]) = self.problem.model.planar_position() {
+            let no = self.problem.obstacles.len();
+            for k in 0..self.nodes {
+                for o in 0..no {
+                    let r = self.obstacle_row0() + k * no + o;
+                    for idx in [ix, iy] {
+                        self.jac_rows.push(r);
+                        self.jac_cols.push(k * nz + idx);
+                    }
                 }
             }
         }
+        self.path_jacobian_structure();
     }
 
     /// Lower-triangle entries `(i, j)` of a node's Hessian block (`nz x nz`).
     fn node_hessian_pattern(&self) -> Vec<(usize, usize)> {
         let nz = self.nz;
         let model_pattern = self.problem.model.hessian_pattern();
+        let terms = &self.problem.terms;
+        let (running, path) = (
+            terms.running_hessian_pattern(nz),
+            terms.path_hessian_pattern(nz),
+        );
         (0..nz)
             .flat_map(|i| (0..=i).map(move |j| (i, j)))
-            .filter(|&(i, j)| i == j || model_pattern[i * nz + j])
+            .filter(|&(i, j)| {
+                let e = i * nz + j;
+                i == j || model_pattern[e] || running[e] || path[e]
+            })
             .collect()
     }
 
@@ -387,13 +414,8 @@ impl Transcription {
             Scheme::HermiteSimpson => {
                 // C' H_g C through the midpoint, H_g = model Hessian + cost diagonal; the dT
                 // row is kept dense.
-                let model_pattern = self.problem.model.hessian_pattern();
+                let hg = self.midpoint_hessian_pattern();
                 let c = self.midpoint_pattern(&self.problem.model.jacobian_pattern());
-                let hg: Vec<bool> = (0..nz * nz)
-                    .map(|e| {
-                        model_pattern[e] || (e / nz == e % nz && self.cost_weight(e % nz) != 0.0)
-                    })
-                    .collect();
                 let hc: Vec<bool> = (0..nz * w)
                     .map(|e| (0..nz).any(|q| hg[(e / w) * nz + q] && c[q * w + e % w]))
                     .collect();
@@ -416,21 +438,30 @@ impl Transcription {
         }
         let nz = self.nz;
         let w = 2 * nz + 1;
-        let model_pattern = self.problem.model.hessian_pattern();
+        let hg = self.midpoint_hessian_pattern();
         let c = self.midpoint_pattern(&self.problem.model.jacobian_pattern());
         let c_cols = (0..w)
             .map(|l| (0..nz).filter(|&q| c[q * w + l]).collect())
             .collect();
         let hg_cols = (0..nz)
-            .map(|q| {
-                (0..nz)
-                    .filter(|&i| {
-                        model_pattern[i * nz + q] || (i == q && self.cost_weight(q) != 0.0)
-                    })
-                    .collect()
-            })
+            .map(|q| (0..nz).filter(|&i| hg[i * nz + q]).collect())
             .collect();
         (c_cols, hg_cols)
+    }
+
+    /// Structural pattern (`nz x nz`) of the midpoint's `H_g`: the model Hessian, the cost
+    /// diagonal and the running cost's Hessian.
+    fn midpoint_hessian_pattern(&self) -> Vec<bool> {
+        let nz = self.nz;
+        let model_pattern = self.problem.model.hessian_pattern();
+        let running = self.problem.terms.running_hessian_pattern(nz);
+        (0..nz * nz)
+            .map(|e| {
+                model_pattern[e]
+                    || running[e]
+                    || (e / nz == e % nz && self.cost_weight(e % nz) != 0.0)
+            })
+            .collect()
     }
 
     /// Builds the Hessian structure and the index maps of the node and interval blocks
@@ -467,6 +498,12 @@ impl Transcription {
                 interval_map.push(add(gi, gj, &mut rows, &mut cols));
             }
         }
+        let mut terminal_map = sizes.reserved(self.blocks.terminal_entries.len())?;
+        for &(i, j) in &self.blocks.terminal_entries {
+            let (gi, gj) = (self.terminal_variable(i), self.terminal_variable(j));
+            terminal_map.push(add(gi, gj, &mut rows, &mut cols));
+        }
+        self.blocks.terminal_map = terminal_map;
         rows.shrink_to_fit();
         cols.shrink_to_fit();
         self.hess_rows = rows;
@@ -495,7 +532,8 @@ impl Transcription {
 
     /// This transcription for `problem`, keeping every pattern: `None` unless `problem`
     /// has this one's structure (the same model object, terminal kind, number of
-    /// obstacles, and state and input bounds given or not). Only values differ: initial and goal states, weights, duration bounds,
+    /// obstacles, state and input bounds given or not, free goal components and general
+    /// terms). Only values differ: initial and goal states, weights, duration bounds,
     /// obstacle positions and radii, state and input bounds. Errors for an invalid
     /// `problem`. Cheaper than [`Transcription::new`] by the pattern analysis.
     pub fn with_problem(&self, problem: Problem) -> Result<Option<Self>, ProblemError> {
@@ -509,6 +547,8 @@ impl Transcription {
             || self.problem.obstacles.len() != problem.obstacles.len()
             || self.problem.state_bounds.is_some() != problem.state_bounds.is_some()
             || self.problem.input_bounds.is_some() != problem.input_bounds.is_some()
+            || self.fixed_goal != problem.fixed_goal()
+            || !self.problem.terms.same_structure(&problem.terms)
         {
             return Ok(None);
         }
@@ -552,7 +592,13 @@ impl Transcription {
             for k in 0..nodes {
                 let s = k as f64 / (nodes - 1) as f64;
                 for i in 0..nx {
-                    y[k * nz + i] = p.x_init[i] + s * (p.x_goal[i] - p.x_init[i]);
+                    // toward a free (NaN) goal component the guess holds the initial value
+                    let goal = if p.x_goal[i].is_nan() {
+                        p.x_init[i]
+                    } else {
+                        p.x_goal[i]
+                    };
+                    y[k * nz + i] = p.x_init[i] + s * (goal - p.x_init[i]);
                 }
             }
         }
@@ -568,12 +614,17 @@ impl Transcription {
             return format!("{} defect, interval {k}, {}", self.scheme.name(), states[i]);
         }
         if r < self.obstacle_row0() {
-            let i = r - self.terminal_row0();
+            let i = self.fixed_goal[r - self.terminal_row0()];
             return format!("terminal state, node {}, {}", self.nodes - 1, states[i]);
         }
-        let no = self.problem.obstacles.len().max(1);
-        let q = r - self.obstacle_row0();
-        format!("obstacle {}, node {}", q % no, q / no)
+        if r < self.path_row0() {
+            let no = self.problem.obstacles.len();
+            let q = r - self.obstacle_row0();
+            return format!("obstacle {}, node {}", q % no, q / no);
+        }
+        let nh = self.problem.terms.path_rows();
+        let q = r - self.path_row0();
+        format!("path constraint {}, node {}", q % nh, q / nh)
     }
 
     /// Largest absolute defect entry, `max_k ||zeta_k||_inf`; NaN if any entry is NaN.
@@ -585,11 +636,12 @@ impl Transcription {
             .fold(0.0, |a, v| nan_max(a, v.abs()))
     }
 
-    /// `||x_{N-1} - x_goal||_inf`; NaN if any entry is NaN.
+    /// `||x_{N-1} - x_goal||_inf` over the fixed goal components; NaN if any entry is NaN.
     pub fn terminal_error(&self, y: &[f64]) -> f64 {
         let base = (self.nodes - 1) * self.nz;
-        (0..self.nx)
-            .map(|i| (y[base + i] - self.problem.x_goal[i]).abs())
+        self.fixed_goal
+            .iter()
+            .map(|&i| (y[base + i] - self.problem.x_goal[i]).abs())
             .fold(0.0, nan_max)
     }
 
@@ -722,6 +774,7 @@ impl Transcription {
             };
             out[i] = 2.0 * w * z[i];
         }
+        p.terms.add_running_gradient(z, out);
     }
 
     fn cost_weight(&self, i: usize) -> f64 {
@@ -781,8 +834,9 @@ fn pullback(
     out[2 * nz] = (0..nx).map(|i| gc[i] * (fa[i] - fb[i])).sum::<f64>() / 8.0;
 }
 
+/// The running cost at `z`: `x'Qx + u'Ru` plus the general `L(x, u)`, if any.
 fn psi(p: &Problem, nx: usize, z: &[f64]) -> f64 {
-    p.running_cost(&z[..nx], &z[nx..])
+    p.running_cost(&z[..nx], &z[nx..]) + p.terms.running_value(z)
 }
 
 impl Nlp for Transcription {
@@ -817,7 +871,7 @@ impl Nlp for Transcription {
                 .sum();
             total += 4.0 / 6.0 * dt * mids;
         }
-        total
+        total + self.terminal_objective(y)
     }
 
     fn gradient(&mut self, y: &[f64], grad: &mut [f64]) {
@@ -861,6 +915,7 @@ impl Nlp for Transcription {
         }
         grad[self.n - 1] = d_dt;
         self.scratch.vz = gz;
+        self.add_terminal_gradient(y, grad);
     }
 
     fn constraints(&mut self, y: &[f64], g: &mut [f64]) {
@@ -888,21 +943,22 @@ impl Nlp for Transcription {
         if self.problem.terminal == Terminal::Constraint {
             let base = (self.nodes - 1) * nz;
             let r0 = self.terminal_row0();
-            for i in 0..nx {
-                g[r0 + i] = y[base + i] - self.problem.x_goal[i];
+            for (r, &i) in self.fixed_goal.iter().enumerate() {
+                g[r0 + r] = y[base + i] - self.problem.x_goal[i];
             }
         }
-        let Some([(ix, sx), (iy, sy)]) = self.problem.model.planar_position() else {
-            return; // no obstacles (validated)
-        };
-        let no = self.problem.obstacles.len();
-        let r0 = self.obstacle_row0();
-        for k in 0..self.nodes {
-            let (px, py) = (sx * y[k * nz + ix], sy * y[k * nz + iy]);
-            for (o, obs) in self.problem.obstacles.iter().enumerate() {
-                g[r0 + k * no + o] = (px - obs.center[0]).powi(2) + (py - obs.center[1]).powi(2);
+        if let Some([(ix, sx), (iy, sy)]) = self.problem.model.planar_position() {
+            let no = self.problem.obstacles.len();
+            let r0 = self.obstacle_row0();
+            for k in 0..self.nodes {
+                let (px, py) = (sx * y[k * nz + ix], sy * y[k * nz + iy]);
+                for (o, obs) in self.problem.obstacles.iter().enumerate() {
+                    g[r0 + k * no + o] =
+                        (px - obs.center[0]).powi(2) + (py - obs.center[1]).powi(2);
+                }
             }
         }
+        self.path_constraints(y, g);
     }
 
     fn jacobian_structure(&self) -> (&[usize], &[usize]) {
@@ -977,21 +1033,22 @@ impl Nlp for Transcription {
         self.scratch.local_jac = d;
         self.scratch.c = c;
         let mut idx = (self.nodes - 1) * per;
-        if self.problem.terminal == Terminal::Constraint {
-            values[idx..idx + nx].iter_mut().for_each(|v| *v = 1.0);
-            idx += nx;
-        }
-        let Some([(ix, sx), (iy, sy)]) = self.problem.model.planar_position() else {
-            return; // no obstacles (validated)
-        };
-        for k in 0..self.nodes {
-            let (px, py) = (sx * y[k * nz + ix], sy * y[k * nz + iy]);
-            for obs in &self.problem.obstacles {
-                values[idx] = 2.0 * sx * (px - obs.center[0]);
-                values[idx + 1] = 2.0 * sy * (py - obs.center[1]);
-                idx += 2;
+        let terminal = self.terminal_rows();
+        values[idx..idx + terminal]
+            .iter_mut()
+            .for_each(|v| *v = 1.0);
+        idx += terminal;
+        if let Some([(ix, sx), (iy, sy)]) = self.problem.model.planar_position() {
+            for k in 0..self.nodes {
+                let (px, py) = (sx * y[k * nz + ix], sy * y[k * nz + iy]);
+                for obs in &self.problem.obstacles {
+                    values[idx] = 2.0 * sx * (px - obs.center[0]);
+                    values[idx + 1] = 2.0 * sy * (py - obs.center[1]);
+                    idx += 2;
+                }
             }
         }
+        self.path_jacobian_values(y, values);
     }
 
     fn hessian_structure(&self) -> (&[usize], &[usize]) {
@@ -1032,11 +1089,11 @@ impl Nlp for Transcription {
                     continue;
                 }
                 let z = &y[(k + end) * nz..(k + end + 1) * nz];
+                self.cost_gradient(z, &mut s.vz);
                 for j in 0..nz {
                     let jt_sigma: f64 = (0..nx).map(|i| sigma[i] * jac[i * nz + j]).sum();
-                    let grad_psi = 2.0 * self.cost_weight(j) * z[j];
                     s.local_hess[(w - 1) * w + end * nz + j] +=
-                        alpha * (obj_factor * grad_psi - jt_sigma);
+                        alpha * (obj_factor * s.vz[j] - jt_sigma);
                 }
                 for i in 0..nx {
                     s.mu[(k + end) * nx + i] -= alpha * dt * sigma[i];
@@ -1046,9 +1103,10 @@ impl Nlp for Transcription {
                 // g(c) = -sigma'f(c) + w psi(c); gc = grad g(c); v = its state part.
                 let zc = &s.mid_z[k * nz..(k + 1) * nz];
                 let jc = &s.mid_jac[k * nx * nz..(k + 1) * nx * nz];
+                self.cost_gradient(zc, &mut s.vz);
                 for j in 0..nz {
                     let jt_sigma: f64 = (0..nx).map(|i| sigma[i] * jc[i * nz + j]).sum();
-                    s.vz[j] = obj_factor * 2.0 * self.cost_weight(j) * zc[j] - jt_sigma;
+                    s.vz[j] = obj_factor * s.vz[j] - jt_sigma;
                 }
                 let v = &s.vz[..nx];
                 for i in 0..nx {
@@ -1073,6 +1131,10 @@ impl Nlp for Transcription {
                 for i in 0..nz {
                     s.hz[i * nz + i] += obj_factor * 2.0 * self.cost_weight(i);
                 }
+                let zc = &s.mid_z[k * nz..(k + 1) * nz];
+                self.problem
+                    .terms
+                    .add_running_hessian(zc, obj_factor, &mut s.hz);
                 // Only the structural entries of C' H_g C, over the structural non-zeros of
                 // C and H_g (C is half identity, plus node Jacobian rows for the states).
                 let mut c = std::mem::take(&mut s.c);
@@ -1106,6 +1168,7 @@ impl Nlp for Transcription {
         let [(ix, sx), (iy, sy)] = model.planar_position().unwrap_or([(0, 0.0); 2]);
         let no = self.problem.obstacles.len();
         let r0 = self.obstacle_row0();
+        let (hr0, nh) = (self.path_row0(), self.problem.terms.path_rows());
         model.hessian_many(&y[..nodes * nz], &s.mu, &mut s.node_hess);
         for k in 0..nodes {
             s.hz.copy_from_slice(&s.node_hess[k * nz * nz..(k + 1) * nz * nz]);
@@ -1118,12 +1181,17 @@ impl Nlp for Transcription {
                 s.hz[ix * nz + ix] += 2.0 * sx * sx * l;
                 s.hz[iy * nz + iy] += 2.0 * sy * sy * l;
             }
+            let z = &y[k * nz..(k + 1) * nz];
+            let terms = &self.problem.terms;
+            terms.add_running_hessian(z, wk / 2.0, &mut s.hz);
+            terms.add_path_hessian(z, &lambda[hr0 + k * nh..hr0 + (k + 1) * nh], &mut s.hz);
             let map = &self.node_hess_map[k * per_node..(k + 1) * per_node];
             for (&gidx, &(i, j)) in map.iter().zip(&self.node_hess_entries) {
                 values[gidx] += s.hz[i * nz + j];
             }
         }
         self.scratch = s;
+        self.add_terminal_hessian(y, obj_factor, values);
     }
 }
 

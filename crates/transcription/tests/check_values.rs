@@ -168,11 +168,21 @@ fn bad_input_is_rejected_with_the_field_named() {
         .to_string()
         .contains("t_bounds"));
     let mut bad = p.clone();
-    bad.x_goal[3] = f64::NAN;
+    bad.x_goal[3] = f64::INFINITY;
     assert!(Transcription::new(bad, Scheme::Euler, 10)
         .unwrap_err()
         .to_string()
         .contains("x_goal"));
+    // A NaN goal component is free: one terminal row fewer, and none names it.
+    let mut free = p.clone();
+    free.x_goal[3] = f64::NAN;
+    let fixed = Transcription::new(p.clone(), Scheme::Euler, 10).unwrap();
+    let t = Transcription::new(free, Scheme::Euler, 10).unwrap();
+    assert_eq!(t.m(), fixed.m() - 1);
+    let state = p.model.state_names()[3];
+    assert!((0..t.m())
+        .map(|r| t.row_name(r))
+        .all(|n| !(n.starts_with("terminal") && n.ends_with(state))));
     assert!(Scheme::parse("rk4")
         .unwrap_err()
         .to_string()
@@ -242,6 +252,7 @@ fn double_integrator_problem() -> Problem {
         input_bounds: None,
         terminal: Terminal::Constraint,
         t_init: 2.0,
+        terms: Default::default(),
     }
 }
 
@@ -338,6 +349,9 @@ fn with_problem_matches_a_new_transcription() {
     let mut other_model = base.clone();
     other_model.model = Arc::new(Ballbot::default());
     assert!(tr.with_problem(other_model).unwrap().is_none());
+    let mut free = base.clone();
+    free.x_goal[0] = f64::NAN;
+    assert!(tr.with_problem(free).unwrap().is_none());
     let mut bad = base;
     bad.x_init[0] = f64::NAN;
     assert!(tr.with_problem(bad).is_err());

@@ -123,7 +123,13 @@ def quadrotor_dynamics(params: dict[str, float]) -> ca.Function:
 
 def transcribe(problem: Problem, scheme: str, nodes: int, f: ca.Function) -> dict[str, Any]:
     """The NLP `{x, f, g}` of `problem` in rusttraj's layout `y = (x_0, u_0, ..., dT)` and
-    row order (defects by interval, terminal state, obstacles by node)."""
+    row order (defects by interval, terminal state, obstacles by node). Only the paper's
+    problem form: the diagonal cost and a fully fixed goal."""
+    if problem.terms or np.any(np.isnan(problem.x_goal)):
+        raise ValueError(
+            "problem: the CasADi reference NLP covers the diagonal cost and a fixed goal only; "
+            f"this problem has {', '.join(problem.terms) or 'free final states'}"
+        )
     nx, nu = problem.model.nx, problem.model.nu
     y = ca.SX.sym("y", nodes * (nx + nu) + 1)
     xs = [y[k * (nx + nu) : k * (nx + nu) + nx] for k in range(nodes)]
