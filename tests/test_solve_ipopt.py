@@ -143,7 +143,7 @@ def test_bad_problem_arguments():
     with pytest.raises(ValueError, match="t_bounds"):
         rt.Problem(m, np.zeros(10), np.zeros(10), np.ones(10), np.ones(3), t_bounds=(3.0, 1.0))
     with pytest.raises(ValueError, match="x_goal"):
-        rt.Problem(m, np.zeros(10), [np.nan] * 10, np.ones(10), np.ones(3))
+        rt.Problem(m, np.zeros(10), [np.inf] * 10, np.ones(10), np.ones(3))  # NaN is a free state
     with pytest.raises(ValueError, match="Q"):
         rt.Problem(m, np.zeros(10), np.zeros(10), np.ones(9), np.ones(3))
     # another N or scheme is re-gridded (tests/test_replan.py); another model is refused
