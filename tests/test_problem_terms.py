@@ -2,6 +2,7 @@
 exact derivatives against finite differences, quadrature against the diagonal cost, known
 optima, KKT conditions of a solve with an active path constraint, and bad input."""
 
+import json
 import pickle
 import re
 
@@ -212,14 +213,27 @@ def test_free_final_state_is_unconstrained_and_the_linear_guess_holds_it():
     assert sol.terminal_error <= 1e-8
 
 
-def test_problems_with_terms_pickle_and_refuse_to_dict():
+def test_problems_with_terms_pickle_and_round_trip_through_json():
+    """The traced terms survive pickling and to_dict/from_dict through JSON: the copy
+    evaluates bit for bit like the original (free goal components included)."""
     problem = car_problem()
     copy = pickle.loads(pickle.dumps(problem))
     a, b = problem.transcribe("hermite_simpson", 5), copy.transcribe("hermite_simpson", 5)
     y = random_point(a, np.random.default_rng(1))
     assert a.objective(y) == b.objective(y)
-    with pytest.raises(ValueError, match="to_dict: the problem has running_cost, terminal_cost"):
-        problem.to_dict()
+    built_in = ballbot_with_terminal_cost().replace(x_goal=[np.nan] + [0.0] * 9)
+    d = json.loads(json.dumps(built_in.to_dict()))
+    assert set(built_in.terms) == {"terminal_cost", "path_constraints"}
+    again = rt.Problem.from_dict(d)
+    assert again.terms == built_in.terms
+    assert np.isnan(again.x_goal[0])
+    ta, tb = built_in.transcribe("hermite_simpson", 4), again.transcribe("hermite_simpson", 4)
+    y = random_point(ta, np.random.default_rng(2))
+    lam = np.random.default_rng(3).uniform(-1, 1, ta.m)
+    assert ta.m == tb.m
+    assert ta.objective(y) == tb.objective(y)
+    np.testing.assert_array_equal(gradient(ta, y), gradient(tb, y))
+    np.testing.assert_array_equal(dense_hessian(ta, y, 0.5, lam), dense_hessian(tb, y, 0.5, lam))
 
 
 def test_nan_while_solving_is_a_status_not_an_exception():

@@ -37,6 +37,28 @@ class RawTape:
             self.code, self.constants, self.registers, list(self.inputs), list(self.outputs)
         )
 
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-friendly form that `RawTape.from_dict` rebuilds exactly."""
+        return {
+            "code": self.code.tolist(),
+            "constants": self.constants.tolist(),
+            "registers": self.registers,
+            "inputs": list(self.inputs),
+            "outputs": list(self.outputs),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> RawTape:
+        """Inverse of `to_dict` (the tape is checked when it is built)."""
+        code = np.asarray(d["code"], dtype=np.int64).reshape(-1, 4)
+        return cls(
+            code,
+            np.asarray(d["constants"], dtype=np.float64).reshape(-1),
+            int(d["registers"]),
+            tuple(int(i) for i in d["inputs"]),
+            tuple(int(i) for i in d["outputs"]),
+        )
+
 
 @dataclasses.dataclass(frozen=True)
 class ModelTapes:

@@ -10,7 +10,7 @@ import numpy as np
 from . import _core
 from ._validate import as_float_array, choice, finite, vector
 from .models import Ballbot, Model, Quadrotor, built_in
-from .problem_terms import TracedTerm, traced
+from .problem_terms import TERMS, TracedTerm, traced
 
 Bounds = tuple[np.ndarray, np.ndarray]
 
@@ -188,7 +188,7 @@ class Problem:
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        for term in ("running_cost", "terminal_cost", "path_constraints"):
+        for term in TERMS:
             state.setdefault(term, None)  # pickled before problems had general terms
         self.__dict__.update(state)
         self._core = self._rust_problem()
@@ -205,22 +205,12 @@ class Problem:
     @property
     def terms(self) -> list[str]:
         """The names of the general terms this problem has (running_cost, ...)."""
-        return [
-            k
-            for k in ("running_cost", "terminal_cost", "path_constraints")
-            if getattr(self, k) is not None
-        ]
+        return [k for k in TERMS if getattr(self, k) is not None]
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-friendly description that `Problem.from_dict` rebuilds exactly. A problem
-        with general terms has none: they are expression graphs traced from Python
-        callables, which a dict of plain values cannot hold (pickle such a problem)."""
-        if self.terms:
-            raise ValueError(
-                f"to_dict: the problem has {', '.join(self.terms)}, traced from Python "
-                "callables into expression graphs that a dict of plain values cannot hold; "
-                "pickle the Problem instead (pickle keeps the traced terms)"
-            )
+        """A JSON-friendly description that `Problem.from_dict` rebuilds exactly. The
+        general terms are written as their traced tapes (not the callables), so the copy
+        evaluates bit for bit like the original."""
 
         def b(v: Bounds | None) -> Any:
             return None if v is None else [v[0].tolist(), v[1].tolist()]
@@ -240,12 +230,16 @@ class Problem:
             "input_bounds": b(self.input_bounds),
             "terminal": self.terminal,
             "t_init": self.t_init,
+            **{k: getattr(self, k).to_dict() for k in self.terms},
         }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Problem:
         """Inverse of `to_dict`."""
         fields = {k: v for k, v in d.items() if k not in ("model", "params")}
+        for k in TERMS:
+            if fields.get(k) is not None:
+                fields[k] = TracedTerm.from_dict(fields[k])
         return cls(built_in(d["model"], d["params"]), **fields)
 
     def replace(self, **changes: Any) -> Problem:

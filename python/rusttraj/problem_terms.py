@@ -18,6 +18,9 @@ import numpy as np
 from . import _core
 from .casadi_model import RawTape, _casadi, _check_free, _function, _serialise
 
+# The general terms, by their argument names on `rt.Problem`.
+TERMS = ("running_cost", "terminal_cost", "path_constraints")
+
 # What each term is a function of, as the error messages name it.
 SIGNATURES = {
     "running_cost": "(x, u)",
@@ -46,6 +49,34 @@ class TracedTerm:
         """The checked Rust term."""
         return _core.TermFunction(
             self.kind, self.value.build(), self.jacobian.build(), self.hessian.build()
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-friendly form (the tapes as lists) that `TracedTerm.from_dict` rebuilds
+        exactly."""
+        return {
+            "kind": self.kind,
+            "n_in": self.n_in,
+            "n_out": self.n_out,
+            "value": self.value.to_dict(),
+            "jacobian": self.jacobian.to_dict(),
+            "hessian": self.hessian.to_dict(),
+            "lo": list(self.lo),
+            "hi": list(self.hi),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TracedTerm:
+        """Inverse of `to_dict`."""
+        return cls(
+            str(d["kind"]),
+            int(d["n_in"]),
+            int(d["n_out"]),
+            RawTape.from_dict(d["value"]),
+            RawTape.from_dict(d["jacobian"]),
+            RawTape.from_dict(d["hessian"]),
+            tuple(float(v) for v in d["lo"]),
+            tuple(float(v) for v in d["hi"]),
         )
 
 
