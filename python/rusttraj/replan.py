@@ -31,6 +31,9 @@ from .solver_result import Duals
 from .sqp import reusable_solver
 
 HORIZONS = ("shrinking", "receding")
+MODES = ("converge", "rti")
+# The status of a real-time iteration: one SQP step taken from the shifted plan.
+RTI_STEP = "rti_step"
 # The shortest horizon a shrinking replan keeps, as a fraction of the task's shortest
 # duration (the task's minimum duration shrinks with the elapsed time, but not to zero).
 MIN_HORIZON_FRACTION = 0.05
@@ -61,6 +64,13 @@ class Replanner:
     runs out of time returns the solver's status ("maximum_walltime_exceeded" for IPOPT,
     "time_limit" for the SQP) and its last iterate. `tol`, `max_iter` and `options` are
     `rt.solve`'s.
+
+    `mode` is "converge" (every replan iterates to `tol`) or "rti" (SQP only: a real-time
+    iteration as acados' SQP_RTI; the first replan converges, every later one takes one
+    SQP step from the shifted plan and its multipliers and returns it with status
+    "rti_step", or "solved" if the shifted plan already met `tol`). An RTI plan is not
+    optimal, but it moves towards the optimum of the current task at every call, and the
+    next call goes on from it.
     """
 
     def __init__(
@@ -74,11 +84,17 @@ class Replanner:
         tol: float = 1e-6,
         max_iter: int | None = None,
         options: dict[str, Any] | None = None,
+        mode: str = "converge",
     ) -> None:
         if not isinstance(problem, Problem):
             raise TypeError("problem: expected a rusttraj Problem (e.g. rt.tasks.ballbot('goto'))")
         self.problem = problem
         self.horizon = choice(horizon, "horizon", HORIZONS)
+        self.mode = choice(mode, "mode", MODES)
+        if self.mode == "rti" and solver != "sqp":
+            raise ValueError(
+                f"mode: 'rti' takes one SQP iteration; needs solver='sqp', got {solver!r}"
+            )
         self.max_iter, self.options = checked_settings(solver, tol, max_iter, options)
         if max_wall_time is not None:
             if not (isinstance(max_wall_time, (int, float)) and max_wall_time > 0):
@@ -145,6 +161,7 @@ class Replanner:
             y0 = self._shifted(prev, t_now - self.t_plan, problem, x_now)
             duals, note = self._duals(prev, problem, tr)
             init_name = "replan"
+        rti = self.mode == "rti" and prev is not None
         sol = solve_transcribed(
             problem,
             tr,
@@ -155,10 +172,12 @@ class Replanner:
             init_name,
             note,
             self.tol,
-            self.max_iter,
+            1 if rti else self.max_iter,
             self.options,
             self._sqp,
         )
+        if rti and sol.status == "iteration_limit" and np.all(np.isfinite(sol.y)):
+            sol.status, sol.success = RTI_STEP, True
         self._t_last = t_now
         if sol.success or prev is None:
             self.solution, self.t_plan = sol, t_now
@@ -227,9 +246,7 @@ class Replanner:
             new_lo = max(lo - elapsed, MIN_HORIZON_FRACTION * lo)
             t_bounds = (new_lo, max(hi - elapsed, new_lo))
             t_init = min(max(t_init - elapsed, t_bounds[0]), t_bounds[1])
-        return p.replace(
-            x_init=x_now, obstacles=self.obstacles, t_bounds=t_bounds, t_init=t_init
-        )
+        return p.replace(x_init=x_now, obstacles=self.obstacles, t_bounds=t_bounds, t_init=t_init)
 
     def _shifted(
         self, prev: Solution, elapsed: float, problem: Problem, x_now: np.ndarray

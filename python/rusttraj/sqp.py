@@ -45,7 +45,7 @@ def solve_sqp(
     if solver is None:
         r = _core.solve_sqp(tr, y0_list, settings, warm)
     else:
-        r = solver.solve(tr, y0_list, warm)
+        r = solver.solve(tr, y0_list, warm, max_iter)
     wall = time.perf_counter() - t0
     parts = {
         "evaluation": r["time_evaluation"],

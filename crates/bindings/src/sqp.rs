@@ -108,19 +108,24 @@ impl PySqpSolver {
         })
     }
 
-    /// Solves `tr` from `y0` (and `warm`), as `solve_sqp` does.
-    #[pyo3(signature = (tr, y0, warm=None))]
+    /// Solves `tr` from `y0` (and `warm`), as `solve_sqp` does; `max_iter`, if given,
+    /// replaces the iteration limit for this and later solves.
+    #[pyo3(signature = (tr, y0, warm=None, max_iter=None))]
     fn solve<'py>(
         &mut self,
         py: Python<'py>,
         tr: PyRefMut<'py, PyTranscription>,
         y0: Vec<f64>,
         warm: Option<PyRef<'py, PySqpWarmStart>>,
+        max_iter: Option<usize>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let solver = self
             .inner
             .get_mut()
             .map_err(|_| PyValueError::new_err("SqpSolver: a previous solve panicked"))?;
+        if let Some(max_iter) = max_iter {
+            solver.set_max_iter(max_iter);
+        }
         run(py, solver, tr, y0, warm)
     }
 }

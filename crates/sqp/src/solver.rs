@@ -117,6 +117,12 @@ impl SqpSolver {
         &self.settings
     }
 
+    /// Sets [`SqpSettings::max_iter`] for the next solves, keeping what the solver built
+    /// (a real-time iteration takes one major iteration per solve).
+    pub fn set_max_iter(&mut self, max_iter: usize) {
+        self.settings.max_iter = max_iter;
+    }
+
     /// A flag checked at every major iteration; once set, the solve returns
     /// [`Status::Interrupted`] (the flag is not reset).
     pub fn set_interrupt(&mut self, flag: Arc<AtomicBool>) {
