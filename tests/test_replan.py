@@ -205,13 +205,41 @@ def test_replanner_rejects_bad_arguments():
 def test_bench_replan_prints_the_cold_warm_table(capsys):
     from rusttraj import cli
 
-    argv = ["bench", "replan", "--tasks", "ballbot/one_obstacle", "--nodes", "12"]
-    assert cli.main([*argv, "--moves", "2"]) == 0
-    lines = capsys.readouterr().out.splitlines()
-    starts = [line.split("|")[4].strip() for line in lines[2:]]
-    assert starts == ["cold", "primal", "primal_dual", "cold", "primal"]
+    argv = ["bench", "replan", "--nodes", "12", "--moves", "2", "--replan-every", "0"]
+    assert cli.main([*argv, "--scenarios", "obstacle"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    starts = [line.split("|")[5].strip() for line in lines[2:]]
+    assert starts == [
+        *("cold", "primal", "primal_dual", "replanner"),
+        *("cold", "primal", "primal_dual", "replanner", "rti"),
+    ]
     for line in lines[2:]:
-        assert line.split("|")[5].strip() == "2/2", line
+        assert line.split("|")[6].strip() == "2/2", line
+
+
+def test_rti_takes_one_sqp_step_per_replan_towards_the_optimum():
+    problem = rt.tasks.ballbot("one_obstacle")
+    with pytest.raises(ValueError, match="mode"):
+        rt.Replanner(problem, solver="ipopt", mode="rti")
+    with pytest.raises(ValueError, match="mode"):
+        rt.Replanner(problem, mode="sqp_rti")
+    rti = rt.Replanner(problem, nodes=20, solver="sqp", mode="rti", horizon="receding")
+    first = rti.replan(0.0, problem.x_init)
+    assert first.success and first.status == "solved"
+    moved_task = moved(problem, dx=0.05)
+    optimum = rt.solve(moved_task, nodes=20, solver="sqp")
+    errors = []
+    for k in range(1, 6):
+        step = rti.replan(1e-9 * k, problem.x_init, obstacles=moved_task.obstacles)
+        assert step.success and step.status in ("rti_step", "solved")
+        assert step.iterations <= 1
+        errors.append(np.max(np.abs(step.y - optimum.y)))
+    # The same task at every call: successive real-time iterations are SQP iterations
+    # from the previous optimum, so the distance to the new optimum falls (Newton-like,
+    # not pinned) and ends small.
+    assert errors[-1] < 0.1 * errors[0]
+    assert errors[-1] < 1e-4
+    assert rti.history[-1].success
 
 
 def test_closed_loop_replans_around_a_moved_obstacle(tmp_path):

@@ -156,18 +156,38 @@ def _bench_sqp(args: argparse.Namespace) -> int:
 
 
 def _bench_replan(args: argparse.Namespace) -> int:
-    from .benchmark.replan import format_table, replan_table
+    from .benchmark.replan import (
+        FULL_TASKS,
+        closed_loop_table,
+        format_closed_loop,
+        format_table,
+        replan_table,
+    )
 
+    full = args.full
     rows = replan_table(
-        tasks=args.tasks,
-        nodes=args.nodes,
+        tasks=args.tasks or (FULL_TASKS if full else ["ballbot/one_obstacle"]),
+        nodes=args.nodes or ([25, 50, 100] if full else [50]),
         solvers=args.solvers,
         scheme=args.scheme,
-        moves=args.moves,
+        moves=args.moves or (50 if full else 20),
         distance=args.distance,
+        push=args.push,
+        push_state=args.push_state,
+        scenarios=args.scenarios,
         seed=args.seed,
     )
     print(format_table(rows))
+    if args.replan_every > 0:
+        print()
+        loop = closed_loop_table(
+            solvers=args.solvers,
+            replan_every=args.replan_every,
+            push=args.push,
+            push_state=args.push_state,
+            scheme=args.scheme,
+        )
+        print(format_closed_loop(loop))
     return 0
 
 
@@ -369,18 +389,35 @@ def build_parser() -> argparse.ArgumentParser:
     sqp.set_defaults(func=_bench_sqp)
     replan = bench_sub.add_parser(
         "replan",
-        help="cold against warm (primal, primal-dual) re-solves after an obstacle moves",
+        help="cold against warm re-solves after obstacle moves and pushes, and a replanning "
+        "closed loop",
     )
-    from .benchmark.replan import DEFAULT_TASKS
-
-    replan.add_argument("--tasks", nargs="+", default=list(DEFAULT_TASKS), metavar="TASK")
-    replan.add_argument("--nodes", type=_positive, nargs="+", default=[25, 50, 100])
+    replan.add_argument(
+        "--full",
+        action="store_true",
+        help="the whole grid: ballbot one_obstacle and two_obstacles and the quadrotor, "
+        "N = 25 50 100, 50 changes (default: ballbot/one_obstacle, N = 50, 20 changes)",
+    )
+    replan.add_argument("--tasks", nargs="+", metavar="TASK")
+    replan.add_argument("--nodes", type=_positive, nargs="+")
     replan.add_argument("--solvers", nargs="+", default=["ipopt", "sqp"], choices=["ipopt", "sqp"])
     replan.add_argument(
         "--scheme", default="hermite_simpson", choices=["euler", "trapezoidal", "hermite_simpson"]
     )
-    replan.add_argument("--moves", type=_positive, default=20, help="obstacle moves per case")
-    replan.add_argument("--distance", type=float, default=0.05, help="obstacle move [m]")
+    replan.add_argument(
+        "--scenarios", nargs="+", default=["obstacle", "push"], choices=["obstacle", "push"]
+    )
+    replan.add_argument("--moves", type=_positive, help="changes per case")
+    replan.add_argument("--distance", type=float, default=0.05, help="obstacle step [m]")
+    replan.add_argument("--push", type=float, default=0.2, help="push on --push-state")
+    replan.add_argument("--push-state", default="dphi_r", help="state the push is added to")
+    replan.add_argument(
+        "--replan-every",
+        type=float,
+        default=0.05,
+        help="closed loop (ballbot/one_obstacle, N = 50, push at 1 s): seconds between "
+        "replans; 0 skips it",
+    )
     replan.add_argument("--seed", type=int, default=0)
     replan.set_defaults(func=_bench_replan)
     peers = bench_sub.add_parser(

@@ -42,7 +42,7 @@ MIN_HORIZON_FRACTION = 0.05
 @dataclass
 class ReplanStep:
     """One replan: its time, the warm start used, iterations, the transcription time
-    (`setup_time`), the solver's wall time and the outcome."""
+    (`setup_time`), the solver's wall time and the outcome (`success`: the plan was taken)."""
 
     t: float
     warm_start: str
@@ -51,6 +51,7 @@ class ReplanStep:
     solve_time: float
     status: str
     objective: float
+    success: bool
 
 
 class Replanner:
@@ -190,6 +191,7 @@ class Replanner:
                 solve_time=sol.solve_time,
                 status=sol.status,
                 objective=sol.objective,
+                success=sol.success,
             )
         )
         return sol
