@@ -300,3 +300,33 @@ def test_closed_loop_replans_after_a_push_on_a_mismatched_model():
     # The plan made once ends off the goal (TVLQR holds the plan's end against the wrong
     # model); replanning from the measured state steers back to the goal.
     assert sim.final_position_error < 0.5 * once.final_position_error
+
+
+def test_closed_loop_replans_around_an_obstacle_that_appears():
+    task = rt.tasks.ballbot("one_obstacle")
+    planner = rt.Replanner(task, nodes=30, solver="sqp")
+    plan = planner.replan(0.0, task.x_init)
+    once = rt.simulate(plan, rt.tvlqr(plan))
+    # An obstacle seen from t = 1 s, 5 cm beside where the plan passes at t = 2 s.
+    px, py = once.position[np.searchsorted(once.t, 2.0)]
+    appeared = (px, py + 0.05, 0.1)
+    keep_out = appeared[2] + task.clearance
+    sim = rt.simulate(
+        plan,
+        replanner=planner,
+        replan_every=0.25,
+        obstacles=lambda t: [*task.obstacles, appeared] if t >= 1.0 else None,
+    )
+    assert sim.ok and sim.final_position_error < 1e-3
+
+    def clearance(s):
+        after = s.t >= 1.0
+        return np.min(np.hypot(*(s.position[after] - appeared[:2]).T)) - keep_out
+
+    # The new obstacle adds rows: that replan starts primal only, later ones primal-dual.
+    warm = [r.warm_start for r in sim.replans if r.t >= 1.0]
+    assert warm[0] == "primal" and "primal_dual" in warm[1:]
+    # Replanning keeps out (to the tracking error between nodes, millimetres); the plan
+    # made once runs through the obstacle's margin by more than its radius.
+    assert clearance(sim) > -0.01
+    assert clearance(once) < -appeared[2]

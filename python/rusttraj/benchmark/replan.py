@@ -2,8 +2,9 @@
 
 Two scenarios, each a sequence of `moves` changes of one task (seeded):
 - "obstacle": the first obstacle walks `distance` per change in a random direction;
-- "push": the initial state gets `push` added to the state `push_state` (a rate, e.g. the
-  ballbot's roll rate), with a random sign per change, on top of the task's initial state
+- "push": the initial state alternates between the task's and the task's with `push`
+  added to the state `push_state` (a rate, e.g. the ballbot's roll rate; a random sign
+  each time), so that every change is a push of that size against the previous one
   (tasks whose model has no such state skip it).
 
 Every change is solved by each start: "cold" (`rt.solve` from the linear guess), "primal"
@@ -52,14 +53,14 @@ def _changes(
     rng = np.random.default_rng(seed)
     out = []
     (cx, cy, rho), *rest = base.obstacles or [(0.0, 0.0, 0.0)]
-    for _ in range(moves):
+    for k in range(moves):
         if scenario == "obstacle":
             angle = rng.uniform(0.0, 2.0 * np.pi)
             cx, cy = cx + distance * np.cos(angle), cy + distance * np.sin(angle)
             out.append(base.replace(obstacles=[(cx, cy, rho), *rest]))
         else:
             x = np.array(base.x_init, dtype=np.float64)
-            x[state] += push * rng.choice([-1.0, 1.0])
+            x[state] += push * rng.choice([-1.0, 1.0]) if k % 2 == 0 else 0.0
             out.append(base.replace(x_init=x))
     return out
 
