@@ -18,31 +18,8 @@ from typing import Any
 import cyipopt
 import numpy as np
 
+from . import _core
 from .solver_result import SolverResult
-
-# IPOPT's ApplicationReturnStatus codes.
-STATUS_NAMES = {
-    0: "solve_succeeded",
-    1: "solved_to_acceptable_level",
-    2: "infeasible_problem_detected",
-    3: "search_direction_becomes_too_small",
-    4: "diverging_iterates",
-    5: "user_requested_stop",
-    6: "feasible_point_found",
-    -1: "maximum_iterations_exceeded",
-    -2: "restoration_failed",
-    -3: "error_in_step_computation",
-    -4: "maximum_cputime_exceeded",
-    -5: "maximum_walltime_exceeded",
-    -10: "not_enough_degrees_of_freedom",
-    -11: "invalid_problem_definition",
-    -12: "invalid_option",
-    -13: "invalid_number_detected",
-    -100: "unrecoverable_exception",
-    -101: "nonipopt_exception_thrown",
-    -102: "insufficient_memory",
-    -199: "internal_error",
-}
 
 
 def default_settings(tol: float, max_iter: int) -> dict[str, Any]:
@@ -347,9 +324,7 @@ def solve_ipopt(
         "ipopt_callback_overhead": overhead,
         "ipopt_internal": outside - overhead,
     }
-    name = STATUS_NAMES.get(status, f"status_{status}")
-    if cb.interrupted and status == 5:
-        name = "interrupted"
+    name = _core.ipopt_status_name(status, cb.interrupted)
     return SolverResult(
         y=np.asarray(y),
         status=name,

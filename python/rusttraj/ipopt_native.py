@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from .ipopt import STATUS_NAMES, default_settings, typed_options
+from .ipopt import default_settings, typed_options
 from .solver_result import SolverResult
 
 LIBRARIES = ("casadi", "cyipopt")
@@ -67,32 +67,19 @@ def solve_ipopt_native(
     """Runs IPOPT from `y0` through the C interface of the libipopt named by
     `options["ipopt_library"]` (default: `default_library()`); the other options are
     IPOPT's, numbers converted to the option's type as for solver "ipopt". Returns a
-    `SolverResult` as `solve_ipopt` does; never raises for a solver failure (Ctrl-C gives status "interrupted")."""
+    `SolverResult` as `solve_ipopt` does; never raises for a solver failure (Ctrl-C
+    gives status "interrupted")."""
     options = dict(options)
     path = library_path(str(options.pop("ipopt_library", default_library())))
     settings = typed_options({**default_settings(tol, max_iter), **options})
     t0 = time.perf_counter()
     r = _core.solve_ipopt_native(tr, path, np.asarray(y0, dtype=np.float64).tolist(), settings)
     wall = time.perf_counter() - t0
-    status = int(r["status"])
-    name = STATUS_NAMES.get(status, f"status_{status}")
-    if r["stopped_by_caller"] and status == 5:
-        name = "interrupted"
-    callbacks = r["time_evaluation"] + r["time_hessian"] + r["time_callback_overhead"]
+    callbacks = r.time_evaluation + r.time_hessian + r.time_callback_overhead
     timings = {
-        "evaluation": r["time_evaluation"],
-        "hessian": r["time_hessian"],
-        "ipopt_callback_overhead": r["time_callback_overhead"],
+        "evaluation": r.time_evaluation,
+        "hessian": r.time_hessian,
+        "ipopt_callback_overhead": r.time_callback_overhead,
         "ipopt_internal": max(wall - callbacks, 0.0),
     }
-    return SolverResult(
-        y=np.asarray(r["y"]),
-        status=name,
-        success=status == 0,
-        iterations=int(r["iterations"]),
-        objective=float(r["objective"]),
-        solve_time=wall,
-        timings=timings,
-        multipliers=np.asarray(r["lambda"]),
-        bound_multipliers=(np.asarray(r["z_lo"]), np.asarray(r["z_hi"])),
-    )
+    return SolverResult.from_core(r, wall, timings)

@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import _core
+
 
 @dataclass(frozen=True)
 class SolverResult:
@@ -33,6 +35,31 @@ class SolverResult:
     working_set: tuple[np.ndarray, np.ndarray] | None = None
     """The SQP's final working set: per constraint row and per variable, -1 (at the lower
     bound), 1 (at the upper bound or an equality) or 0; None for IPOPT."""
+
+    @classmethod
+    def from_core(
+        cls,
+        result: _core.SolveResult,
+        solve_time: float,
+        timings: dict[str, float],
+        stats: dict[str, float] | None = None,
+        working_set: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> SolverResult:
+        """The outcome of a Rust-driven solve (`_core.SqpResult` or
+        `_core.IpoptNativeResult`), with the wall time and its parts measured around it."""
+        return cls(
+            y=result.y,
+            status=result.status,
+            success=result.success,
+            iterations=result.iterations,
+            objective=result.objective,
+            solve_time=solve_time,
+            timings=timings,
+            multipliers=result.multipliers,
+            bound_multipliers=(result.z_lo, result.z_hi),
+            stats=stats or {},
+            working_set=working_set,
+        )
 
 
 @dataclass(frozen=True)

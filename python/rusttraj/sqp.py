@@ -48,30 +48,20 @@ def solve_sqp(
         r = solver.solve(tr, y0_list, warm, max_iter)
     wall = time.perf_counter() - t0
     parts = {
-        "evaluation": r["time_evaluation"],
-        "qp": r["time_qp"],
-        "line_search": r["time_line_search"],
-        "other": r["time_other"],
+        "evaluation": r.time_evaluation,
+        "qp": r.time_qp,
+        "line_search": r.time_line_search,
+        "other": r.time_other,
     }
     timings = {**parts, "python_glue": max(wall - sum(parts.values()), 0.0)}
-    return SolverResult(
-        y=np.asarray(r["y"]),
-        status=r["status"],
-        success=r["status"] == "solved",
-        iterations=int(r["iterations"]),
-        objective=float(r["objective"]),
-        solve_time=wall,
-        timings=timings,
-        multipliers=np.asarray(r["lambda"]),
-        bound_multipliers=(np.asarray(r["z_lo"]), np.asarray(r["z_hi"])),
-        working_set=(np.asarray(r["active_constraints"]), np.asarray(r["active_variables"])),
-        stats={
-            "qp_iterations": int(r["qp_iterations"]),
-            "qp_solves": int(r["qp_solves"]),
-            "qp_warm_solves": int(r["qp_warm_solves"]),
-            "qp_factorizations": int(r["qp_factorizations"]),
-            "primal_infeasibility": float(r["primal_infeasibility"]),
-            "dual_infeasibility": float(r["dual_infeasibility"]),
-            "complementarity": float(r["complementarity"]),
-        },
-    )
+    stats = {
+        "qp_iterations": r.qp_iterations,
+        "qp_solves": r.qp_solves,
+        "qp_warm_solves": r.qp_warm_solves,
+        "qp_factorizations": r.qp_factorizations,
+        "primal_infeasibility": r.primal_infeasibility,
+        "dual_infeasibility": r.dual_infeasibility,
+        "complementarity": r.complementarity,
+    }
+    working_set = (r.active_constraints, r.active_variables)
+    return SolverResult.from_core(r, wall, timings, stats, working_set)

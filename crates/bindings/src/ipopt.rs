@@ -2,7 +2,7 @@
 //! through its C interface, with the GIL released.
 
 use crate::nlp::PyTranscription;
-use numpy::IntoPyArray;
+use crate::result::PyIpoptNativeResult;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
@@ -50,8 +50,8 @@ fn option_value(name: &str, value: &Bound<'_, PyAny>) -> PyResult<OptionValue> {
 }
 
 /// Solves `tr` from `y0` with the IPOPT in the shared library `library`; `options` are
-/// IPOPT options by name (int, float or str, in the option's own type). Returns a dict of
-/// results; an option IPOPT rejects or a library without IPOPT's C interface raises
+/// IPOPT options by name (int, float or str, in the option's own type). Returns an
+/// `IpoptNativeResult`; an option IPOPT rejects or a library without IPOPT's C interface raises
 /// ValueError. Ctrl-C (checked once per iteration) stops the solve.
 #[pyfunction]
 pub fn solve_ipopt_native<'py>(
@@ -60,7 +60,7 @@ pub fn solve_ipopt_native<'py>(
     library_path: &str,
     y0: Vec<f64>,
     options: &Bound<'py, PyDict>,
-) -> PyResult<Bound<'py, PyDict>> {
+) -> PyResult<Py<PyIpoptNativeResult>> {
     if y0.len() != tr.inner.n() {
         return Err(PyValueError::new_err(format!(
             "y0: expected shape ({},), got ({},)",
@@ -83,19 +83,5 @@ pub fn solve_ipopt_native<'py>(
     let result = py
         .allow_threads(|| rusttraj_ipopt::solve(&lib, nlp, &y0, &opts, &mut keep_going))
         .map_err(|e| PyValueError::new_err(e.0))?;
-    let out = PyDict::new(py);
-    out.set_item("status", result.status)?;
-    out.set_item("stopped_by_caller", result.stopped_by_caller)?;
-    out.set_item("y", result.y.into_pyarray(py))?;
-    out.set_item("objective", result.objective)?;
-    out.set_item("lambda", result.lambda.into_pyarray(py))?;
-    out.set_item("z_lo", result.z_lo.into_pyarray(py))?;
-    out.set_item("z_hi", result.z_hi.into_pyarray(py))?;
-    out.set_item("iterations", result.iterations)?;
-    let t = result.timings;
-    out.set_item("time_evaluation", t.evaluation.as_secs_f64())?;
-    out.set_item("time_hessian", t.hessian.as_secs_f64())?;
-    out.set_item("time_callback_overhead", t.callback_overhead.as_secs_f64())?;
-    out.set_item("time_total", t.total.as_secs_f64())?;
-    Ok(out)
+    PyIpoptNativeResult::new_py(py, result)
 }

@@ -10,6 +10,7 @@ mod model;
 mod nlp;
 mod problem;
 mod registry;
+mod result;
 mod sqp;
 mod tape;
 mod terms;
@@ -25,7 +26,11 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<sqp::PySqpWarmStart>()?;
     m.add_class::<sqp::PySqpSolver>()?;
     m.add_class::<terms::PyTermFunction>()?;
+    m.add_class::<result::PySolveResult>()?;
+    m.add_class::<result::PySqpResult>()?;
+    m.add_class::<result::PyIpoptNativeResult>()?;
     m.add_function(wrap_pyfunction!(sqp::solve_sqp, m)?)?;
+    m.add_function(wrap_pyfunction!(result::ipopt_status_name, m)?)?;
     m.add_function(wrap_pyfunction!(ipopt::solve_ipopt_native, m)?)?;
     m.add_function(wrap_pyfunction!(sqp::check_sqp_options, m)?)?;
     m.add(

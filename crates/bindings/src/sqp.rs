@@ -1,14 +1,13 @@
 //! `Transcription.solve_sqp`: the Rust SQP on a transcribed NLP, with the GIL released.
 
 use crate::nlp::PyTranscription;
-use numpy::IntoPyArray;
+use crate::result::PySqpResult;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
 use rusttraj_sqp::{ActiveSet, OptionValue, SqpSettings, SqpSolver, WarmStart};
 use rusttraj_transcription::Nlp;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Mutex;
 
 fn option_value(name: &str, value: &Bound<'_, PyAny>) -> PyResult<OptionValue> {
     if value.is_instance_of::<PyBool>() {
@@ -118,7 +117,7 @@ impl PySqpSolver {
         y0: Vec<f64>,
         warm: Option<PyRef<'py, PySqpWarmStart>>,
         max_iter: Option<usize>,
-    ) -> PyResult<Bound<'py, PyDict>> {
+    ) -> PyResult<Py<PySqpResult>> {
         let solver = self
             .inner
             .get_mut()
@@ -131,7 +130,7 @@ impl PySqpSolver {
 }
 
 /// Solves `tr` with the Rust SQP from `y0` (and the multipliers and working set of `warm`);
-/// `options` are SQP settings by name. Returns a dict of results. The GIL is released
+/// `options` are SQP settings by name. Returns an `SqpResult`. The GIL is released
 /// during the solve; Ctrl-C (checked once per major iteration) ends it with status
 /// "interrupted".
 #[pyfunction]
@@ -142,7 +141,7 @@ pub fn solve_sqp<'py>(
     y0: Vec<f64>,
     options: &Bound<'py, PyDict>,
     warm: Option<PyRef<'py, PySqpWarmStart>>,
-) -> PyResult<Bound<'py, PyDict>> {
+) -> PyResult<Py<PySqpResult>> {
     let mut solver = solver_from(options)?;
     run(py, &mut solver, tr, y0, warm)
 }
@@ -153,7 +152,7 @@ fn run<'py>(
     mut tr: PyRefMut<'py, PyTranscription>,
     y0: Vec<f64>,
     warm: Option<PyRef<'py, PySqpWarmStart>>,
-) -> PyResult<Bound<'py, PyDict>> {
+) -> PyResult<Py<PySqpResult>> {
     if y0.len() != tr.inner.n() {
         return Err(PyValueError::new_err(format!(
             "y0: expected shape ({},), got ({},)",
@@ -161,45 +160,11 @@ fn run<'py>(
             y0.len()
         )));
     }
-    let interrupted = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&interrupted);
-    solver.set_callback(move |_info| {
-        let signalled = Python::with_gil(|py| py.check_signals().is_err());
-        if signalled {
-            flag.store(true, Ordering::Relaxed);
-        }
-        !signalled
-    });
+    solver.set_callback(|_info| Python::with_gil(|py| py.check_signals().is_ok()));
     let nlp = &mut tr.inner;
     let warm = warm.as_ref().map(|w| &w.inner);
     let result = py
         .allow_threads(|| solver.solve_warm(nlp, &y0, warm))
         .map_err(|e| PyValueError::new_err(e.to_string()))?;
-    let out = PyDict::new(py);
-    out.set_item("status", result.status.as_str())?;
-    out.set_item("y", result.y.into_pyarray(py))?;
-    out.set_item("lambda", result.lambda.into_pyarray(py))?;
-    out.set_item("z_lo", result.z_lo.into_pyarray(py))?;
-    out.set_item("z_hi", result.z_hi.into_pyarray(py))?;
-    out.set_item(
-        "active_constraints",
-        result.active.constraints.into_pyarray(py),
-    )?;
-    out.set_item("active_variables", result.active.variables.into_pyarray(py))?;
-    out.set_item("objective", result.objective)?;
-    out.set_item("iterations", result.stats.iterations)?;
-    out.set_item("qp_iterations", result.stats.qp_iterations)?;
-    out.set_item("qp_solves", result.stats.qp_solves)?;
-    out.set_item("qp_warm_solves", result.stats.qp_warm_solves)?;
-    out.set_item("qp_factorizations", result.stats.qp_factorizations)?;
-    let t = result.stats.time;
-    out.set_item("time_evaluation", t.evaluation.as_secs_f64())?;
-    out.set_item("time_qp", t.qp.as_secs_f64())?;
-    out.set_item("time_line_search", t.line_search.as_secs_f64())?;
-    out.set_item("time_other", t.other.as_secs_f64())?;
-    out.set_item("primal_infeasibility", result.kkt.primal_infeasibility)?;
-    out.set_item("dual_infeasibility", result.kkt.dual_infeasibility)?;
-    out.set_item("complementarity", result.kkt.complementarity)?;
-    out.set_item("keyboard_interrupt", interrupted.load(Ordering::Relaxed))?;
-    Ok(out)
+    PySqpResult::new_py(py, result)
 }

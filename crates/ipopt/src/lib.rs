@@ -188,6 +188,43 @@ pub struct IpoptResult {
     pub timings: Timings,
 }
 
+/// IPOPT's `ApplicationReturnStatus` codes and the names rusttraj reports for them.
+pub const STATUS_NAMES: [(i32, &str); 20] = [
+    (0, "solve_succeeded"),
+    (1, "solved_to_acceptable_level"),
+    (2, "infeasible_problem_detected"),
+    (3, "search_direction_becomes_too_small"),
+    (4, "diverging_iterates"),
+    (5, "user_requested_stop"),
+    (6, "feasible_point_found"),
+    (-1, "maximum_iterations_exceeded"),
+    (-2, "restoration_failed"),
+    (-3, "error_in_step_computation"),
+    (-4, "maximum_cputime_exceeded"),
+    (-5, "maximum_walltime_exceeded"),
+    (-10, "not_enough_degrees_of_freedom"),
+    (-11, "invalid_problem_definition"),
+    (-12, "invalid_option"),
+    (-13, "invalid_number_detected"),
+    (-100, "unrecoverable_exception"),
+    (-101, "nonipopt_exception_thrown"),
+    (-102, "insufficient_memory"),
+    (-199, "internal_error"),
+];
+
+/// The name of IPOPT's return `code`: `"interrupted"` when the caller stopped the solve
+/// (`code` 5 with `interrupted`), the [`STATUS_NAMES`] entry otherwise, `"status_<code>"`
+/// for a code IPOPT does not document.
+pub fn status_name(code: i32, interrupted: bool) -> String {
+    if interrupted && code == 5 {
+        return "interrupted".to_string();
+    }
+    STATUS_NAMES
+        .iter()
+        .find(|(c, _)| *c == code)
+        .map_or_else(|| format!("status_{code}"), |(_, name)| name.to_string())
+}
+
 /// Where a solve's wall time went.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Timings {
@@ -563,5 +600,18 @@ mod tests {
         // The C maths library is on every Linux machine and has no IPOPT in it.
         let err = IpoptLibrary::load("libm.so.6").unwrap_err();
         assert!(err.0.contains("has no CreateIpoptProblem"), "{err}");
+    }
+
+    #[test]
+    fn status_names_follow_ipopt_codes_and_the_caller_stop() {
+        assert_eq!(status_name(0, false), "solve_succeeded");
+        assert_eq!(status_name(-1, true), "maximum_iterations_exceeded");
+        assert_eq!(status_name(5, false), "user_requested_stop");
+        assert_eq!(status_name(5, true), "interrupted");
+        assert_eq!(status_name(42, false), "status_42");
+        let mut codes: Vec<i32> = STATUS_NAMES.iter().map(|(c, _)| *c).collect();
+        codes.sort_unstable();
+        codes.dedup();
+        assert_eq!(codes.len(), STATUS_NAMES.len());
     }
 }

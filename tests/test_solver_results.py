@@ -1,0 +1,74 @@
+"""The typed results `_core.solve_sqp` and `_core.solve_ipopt_native` return: read-only
+pyclasses with numpy vectors, consistent with the NLP they solved."""
+
+import numpy as np
+import pytest
+
+import rusttraj as rt
+from rusttraj import _core
+from rusttraj.ipopt import default_settings
+from rusttraj.ipopt_native import default_library, library_path
+
+
+@pytest.fixture(scope="module")
+def goto_nlp():
+    tr = rt.tasks.ballbot("goto").transcribe("trapezoidal", 30)
+    return tr, tr.initial_guess("linear")
+
+
+def _check_common(r, tr):
+    assert isinstance(r, _core.SolveResult)
+    n, m = len(tr.variable_bounds()[0]), len(tr.constraint_bounds()[0])
+    for name, size in (("y", n), ("multipliers", m), ("z_lo", n), ("z_hi", n)):
+        v = getattr(r, name)
+        assert isinstance(v, np.ndarray) and v.dtype == np.float64 and v.shape == (size,)
+    assert r.objective == pytest.approx(tr.objective(r.y), rel=1e-12)
+    assert np.all(r.z_lo >= 0) and np.all(r.z_hi >= 0)
+    # Read-only: attributes cannot be set, and changing a returned array leaves the result.
+    with pytest.raises(AttributeError):
+        r.status = "solved"
+    y = r.y
+    y[:] = np.nan
+    assert np.all(np.isfinite(r.y))
+
+
+def test_sqp_result_is_typed_and_matches_its_nlp(goto_nlp):
+    tr, y0 = goto_nlp
+    r = _core.solve_sqp(tr, y0.tolist(), {"tol": 1e-8, "max_iter": 100})
+    assert isinstance(r, _core.SqpResult)
+    _check_common(r, tr)
+    assert r.status == "solved" and r.success
+    assert r.primal_infeasibility <= 1e-8 and r.dual_infeasibility <= 1e-8
+    assert r.qp_solves >= r.iterations >= 1
+    assert r.qp_warm_solves <= r.qp_solves
+    parts = (r.time_evaluation, r.time_qp, r.time_line_search, r.time_other)
+    assert all(t >= 0 for t in parts) and sum(parts) > 0
+
+
+def test_sqp_result_statuses_keep_their_names(goto_nlp):
+    tr, y0 = goto_nlp
+    r = _core.solve_sqp(tr, y0.tolist(), {"tol": 1e-8, "max_iter": 1})
+    assert r.status == "iteration_limit" and not r.success
+    assert r.iterations == 1
+
+
+def test_ipopt_native_result_is_typed_and_matches_its_nlp(goto_nlp):
+    tr, y0 = goto_nlp
+    path = library_path(default_library())
+    r = _core.solve_ipopt_native(tr, path, y0.tolist(), default_settings(1e-8, 200))
+    assert isinstance(r, _core.IpoptNativeResult)
+    _check_common(r, tr)
+    assert r.status == "solve_succeeded" and r.success and r.status_code == 0
+    assert r.time_total >= r.time_evaluation + r.time_hessian >= 0
+    limited = _core.solve_ipopt_native(tr, path, y0.tolist(), default_settings(1e-8, 1))
+    assert limited.status == "maximum_iterations_exceeded" and limited.status_code == -1
+    assert not limited.success
+
+
+def test_ipopt_status_names_are_one_table():
+    assert _core.ipopt_status_name(0) == "solve_succeeded"
+    assert _core.ipopt_status_name(-13) == "invalid_number_detected"
+    assert _core.ipopt_status_name(5) == "user_requested_stop"
+    assert _core.ipopt_status_name(5, interrupted=True) == "interrupted"
+    assert _core.ipopt_status_name(-1, interrupted=True) == "maximum_iterations_exceeded"
+    assert _core.ipopt_status_name(77) == "status_77"
