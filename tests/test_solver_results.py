@@ -41,6 +41,13 @@ def test_sqp_result_is_typed_and_matches_its_nlp(goto_nlp):
     assert r.primal_infeasibility <= 1e-8 and r.dual_infeasibility <= 1e-8
     assert r.qp_solves >= r.iterations >= 1
     assert r.qp_warm_solves <= r.qp_solves
+    # The working set: every equality row is in it; codes are -1, 0, 1.
+    g_lo, g_hi = (np.asarray(b) for b in tr.constraint_bounds())
+    rows, cols = r.active_constraints, r.active_variables
+    assert rows.dtype == np.int8 and rows.shape == g_lo.shape
+    assert cols.dtype == np.int8 and cols.shape == r.y.shape
+    assert set(np.unique(rows)) <= {-1, 0, 1} and set(np.unique(cols)) <= {-1, 0, 1}
+    assert np.all(rows[g_lo == g_hi] == 1)
     parts = (r.time_evaluation, r.time_qp, r.time_line_search, r.time_other)
     assert all(t >= 0 for t in parts) and sum(parts) > 0
 
