@@ -22,6 +22,18 @@ def test_readme_python_block_runs_as_written(index, tmp_path, monkeypatch):
     exec(code, {"__name__": f"readme_block_{index}"})
 
 
+USER_MODELS_BLOCKS = re.findall(
+    r"^```python\n(.*?)^```", (ROOT / "docs" / "user-models.md").read_text(), flags=re.S | re.M
+)
+
+
+@pytest.mark.parametrize("index", range(len(USER_MODELS_BLOCKS)))
+def test_user_models_python_block_runs_as_written(index):
+    pytest.importorskip("casadi")
+    code = compile(USER_MODELS_BLOCKS[index], f"docs/user-models.md python block {index}", "exec")
+    exec(code, {"__name__": f"user_models_block_{index}"})
+
+
 def _sources():
     for sub in ("python", "crates", "tests", "docs"):
         for path in (ROOT / sub).rglob("*"):
