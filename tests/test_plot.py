@@ -64,3 +64,59 @@ def test_quadrotor_path_3d(tmp_path):
     assert fig.axes[0].name == "3d"
     out = tmp_path / "quad_states.png"
     _check_png(plot.states(sol, path=out), out)
+
+
+def test_quadrotor_3d_path_follows_the_position_facts():
+    sol = rt.solve(rt.tasks.quadrotor(), scheme="hermite_simpson", nodes=20, init="linear")
+    model = sol.problem.model
+    index, scale = model.facts.height
+    fig = plot.path(sol)
+    xs, ys, zs = fig.axes[0].lines[-1].get_data_3d()  # the plan is drawn after the obstacles
+    t = np.linspace(0.0, sol.T, 10 * (sol.nodes - 1) + 1)
+    x, _ = sol.interpolate(t)
+    np.testing.assert_allclose(np.column_stack([xs, ys]), model.position(x), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(zs, scale * x[:, index], rtol=0, atol=1e-12)
+
+
+def _user_plan(planar: bool):
+    import casadi as ca
+
+    model = rt.Model.from_casadi(
+        lambda x, u: ca.vertcat(x[2], x[3], u[0], u[1] - 9.81),
+        nx=4,
+        nu=2,
+        name="thrusted_mass",
+        state_names=["px", "pz", "vx", "vz"],
+        input_names=["ax", "az"],
+        planar_position=((0, 1.0), (1, 1.0)) if planar else None,
+        state_units=["m", "m", "m/s", "m/s"],
+        input_units=["m/s^2", "N/kg"],
+        rest_input=[0.0, 9.81],
+    )
+    prob = rt.Problem(model, [0, 0, 0, 0], [1, 1, 0, 0], [0, 0, 1, 1], [1, 1], t_bounds=(2, 2))
+    sol = rt.solve(prob, scheme="hermite_simpson", nodes=15)
+    assert sol.success
+    return sol
+
+
+def test_user_model_panels_have_the_model_units():
+    sol = _user_plan(planar=False)
+    states = plot.states(sol)
+    assert [ax.get_ylabel() for ax in states.axes[:4]] == [
+        "px [m]",
+        "pz [m]",
+        "vx [m/s]",
+        "vz [m/s]",
+    ]
+    controls = plot.controls(sol)  # two units: one panel each
+    assert [ax.get_ylabel() for ax in controls.axes] == ["ax [m/s^2]", "az [N/kg]"]
+    with pytest.raises(ValueError, match="sol: the model 'thrusted_mass' has no planar position"):
+        plot.path(sol)
+    planar = plot.path(_user_plan(planar=True))
+    assert planar.axes[0].name != "3d" and planar.axes[0].get_xlabel() == "x [m]"
+
+
+def test_inputs_of_one_unit_share_a_panel(ballbot_run):
+    sol, _ = ballbot_run
+    (ax,) = plot.controls(sol).axes
+    assert ax.get_ylabel() == "input [N m]" and len(ax.get_lines()) == 6  # 3 lines + 3 dots

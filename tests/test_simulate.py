@@ -149,3 +149,26 @@ def test_hardware_experiment():
     assert 1e-3 < mism["max_xy_deviation"] < 0.05  # measured 0.010 m
     assert mism["final_position_error"] < 0.05  # measured 9.4e-3 m
     assert hw["open_loop"]["status"] == "diverged"
+
+
+def test_a_user_model_is_stabilised_saturated_and_scored():
+    """TVLQR, simulate and accuracy on a CasADi point mass (tests/user_tasks.py): the facts
+    come from the model, the input bounds from the problem."""
+    pytest.importorskip("casadi")
+    import user_tasks
+
+    sol = rt.solve(user_tasks.point_mass(), scheme="hermite_simpson", nodes=25, solver="sqp")
+    assert sol.success
+    ctrl = tvlqr(sol)
+    assert ctrl.status == "ok"
+    tracked = simulate(sol, ctrl)
+    assert tracked.status == "ok" and tracked.final_position_error < 1e-2
+    x0 = sol.x[0] + np.array([0.0, -0.3, 0.0, -3.0])  # pushed down: the feedback asks > 4
+    lo, hi = sol.problem.input_bounds
+    clipped = simulate(sol, ctrl, x0=x0)
+    free = simulate(sol, ctrl, x0=x0, saturate=False)
+    assert np.all(clipped.u >= lo) and np.all(clipped.u <= hi)
+    assert np.any(np.isclose(np.abs(clipped.u), 4.0))
+    assert np.max(np.abs(free.u)) > 4.0 + 1e-3
+    acc = accuracy(sol, ctrl)
+    assert acc.status == "ok" and acc.mse < 1e-4  # unperturbed: tracks the plan

@@ -6,7 +6,7 @@ sol = rt.solve(prob, scheme="hermite_simpson", nodes=100, solver="ipopt", init="
 print(sol.summary())
 """
 
-from . import plot, tasks
+from . import entry_point, plot, tasks
 from ._core import __version__
 from .models import Ballbot, Model, Quadrotor
 from .problem import Problem
@@ -29,6 +29,7 @@ __all__ = [
     "Solution",
     "__version__",
     "accuracy",
+    "entry_point",
     "hardware_experiment",
     "plot",
     "simulate",

@@ -120,6 +120,45 @@ class UserModel(Model):
     def __reduce__(self) -> tuple[Any, ...]:
         return (UserModel, (self._tapes,))
 
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-friendly form (names, parameters, facts and the three tapes as lists)
+        that `UserModel.from_dict` rebuilds into a model that evaluates bit for bit like
+        this one, without CasADi and without the code that traced it."""
+        t = self._tapes
+        return {
+            "name": t.name,
+            "state_names": list(t.state_names),
+            "input_names": list(t.input_names),
+            "params": [[k, v] for k, v in t.params],
+            "planar_position": None
+            if t.planar_position is None
+            else [list(p) for p in t.planar_position],
+            "facts": {k: v for k, v in t.facts},
+            "f": t.f.to_dict(),
+            "jacobian": t.jacobian.to_dict(),
+            "hessian": t.hessian.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> UserModel:
+        """Inverse of `to_dict`; the tapes are checked again in Rust."""
+        position = d["planar_position"]
+        return cls(
+            ModelTapes(
+                name=str(d["name"]),
+                state_names=tuple(str(n) for n in d["state_names"]),
+                input_names=tuple(str(n) for n in d["input_names"]),
+                params=tuple((str(k), float(v)) for k, v in d["params"]),
+                planar_position=None
+                if position is None
+                else tuple((int(i), float(s)) for i, s in position),
+                facts=tuple(dict(d["facts"]).items()),
+                f=RawTape.from_dict(d["f"]),
+                jacobian=RawTape.from_dict(d["jacobian"]),
+                hessian=RawTape.from_dict(d["hessian"]),
+            )
+        )
+
     def __repr__(self) -> str:
         return f"UserModel({self.name!r}, nx={self.nx}, nu={self.nu})"
 

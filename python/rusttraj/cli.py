@@ -52,8 +52,11 @@ def _stabilise_and_plot(sol: object, out_dir: str) -> None:
     runs = {"open loop": open_loop}
     if acc.simulation is not None:
         runs = {"closed loop": acc.simulation, **runs}
-    plot.path(sol, sim=runs, path=out / "path.png")
-    print(f"  figures       {out}/states.png, controls.png, gains.png, path.png")
+    figures = ["states.png", "controls.png", "gains.png"]
+    if sol.problem.model.has_position:
+        plot.path(sol, sim=runs, path=out / "path.png")
+        figures.append("path.png")
+    print(f"  figures       {out}/" + ", ".join(figures))
 
 
 # What `rusttraj solve --verbose` sets per solver.
@@ -315,7 +318,8 @@ def build_parser() -> argparse.ArgumentParser:
     solve = sub.add_parser("solve", help="solve one task and print a summary")
     solve.add_argument(
         "task",
-        help="ballbot/<goto|one_obstacle|two_obstacles|two_obstacles_bounds> or quadrotor/cylinder",
+        help="ballbot/<goto|one_obstacle|two_obstacles|two_obstacles_bounds>, quadrotor/cylinder "
+        "or module:function (a function returning an rt.Problem)",
     )
     solve.add_argument(
         "--scheme", default="hermite_simpson", choices=["euler", "trapezoidal", "hermite_simpson"]
@@ -462,6 +466,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `rusttraj` command."""
     args = build_parser().parse_args(argv)
+    # Entry points (`module:function` tasks) import from the current directory first, as
+    # with `python -m`; spawned benchmark workers inherit this path.
+    if os.getcwd() not in sys.path and "" not in sys.path:
+        sys.path.insert(0, os.getcwd())
     try:
         return int(args.func(args))
     except (ValueError, TypeError, OSError, MemoryError) as exc:

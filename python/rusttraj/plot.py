@@ -88,20 +88,33 @@ def states(sol: Any, path: str | Path | None = None) -> Figure:
     return _save(fig, path)
 
 
+def _input_groups(model: Model) -> dict[str, list[int]]:
+    """Input indices by unit, in order of first appearance."""
+    groups: dict[str, list[int]] = {}
+    for i, unit in enumerate(model.facts.input_units):
+        groups.setdefault(unit, []).append(i)
+    return groups
+
+
 def controls(sol: Any, path: str | Path | None = None) -> Figure:
-    """The planned inputs over time (interpolant; dots at the nodes), one panel."""
+    """The planned inputs over time (interpolant; dots at the nodes): one panel per input
+    unit, so that inputs of one kind share an axis and each axis has its unit."""
     model = sol.problem.model
     t, _, u = _fine(sol)
-    fig = _figure(figsize=(8.0, 4.0), layout="constrained")
-    ax = fig.subplots()
-    for i, name in enumerate(model.input_names):
-        (line,) = ax.plot(t, u[:, i], lw=1.4, label=name)
-        ax.plot(sol.t, sol.u[:, i], ".", ms=3, color=line.get_color())
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel(f"input [{input_unit(model)}]")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best")
-    ax.set_title("Inputs — " + _title(sol))
+    groups = _input_groups(model)
+    fig = _figure(figsize=(8.0, 2.6 * len(groups) + 1.4), layout="constrained")
+    axes = fig.subplots(len(groups), 1, sharex=True, squeeze=False)[:, 0]
+    for ax, (unit, indices) in zip(axes, groups.items(), strict=True):
+        for i in indices:
+            name = model.input_names[i]
+            (line,) = ax.plot(t, u[:, i], lw=1.4, label=name)
+            ax.plot(sol.t, sol.u[:, i], ".", ms=3, color=line.get_color())
+        label = model.input_names[indices[0]] if len(indices) == 1 else "input"
+        ax.set_ylabel(f"{label} [{unit}]")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best")
+    axes[-1].set_xlabel("t [s]")
+    axes[0].set_title("Inputs — " + _title(sol))
     return _save(fig, path)
 
 
@@ -139,11 +152,17 @@ def _sims(sim: Any) -> list[tuple[str, Any]]:
 
 def path(sol: Any, sim: Any = None, path: str | Path | None = None) -> Figure:
     """Top view (x, y) of the planned path and simulated path(s) with the obstacles (filled
-    circles of radius rho) and their clearance rings (rho + clearance, dashed); for the
-    quadrotor a 3D view with the cylinder. `sim` is a Simulation, a list of them or a dict
-    {label: Simulation}."""
+    circles of radius rho) and their clearance rings (rho + clearance, dashed); a 3D view
+    with the obstacles as cylinders for a model whose facts give a height (the quadrotor).
+    `sim` is a Simulation, a list of them or a dict {label: Simulation}. ValueError for a
+    model without a planar position (`states` and `controls` draw every model)."""
     prob = sol.problem
     model = prob.model
+    if not model.has_position:
+        raise ValueError(
+            f"sol: the model {model.name!r} has no planar position to draw a path of "
+            "(give one with planar_position=...; plot.states and plot.controls draw any model)"
+        )
     _, x, _ = _fine(sol)
     runs = _sims(sim)
     if model.facts.height is not None:
@@ -229,11 +248,16 @@ def replans(sim: Any, path: str | Path | None = None) -> Figure:
 def _path3d(sol: Any, x: np.ndarray, runs: list[tuple[str, Any]]) -> Figure:
     import mpl_toolkits.mplot3d  # noqa: F401  (registers the 3d projection)
 
+    from .simulate import position
+
     prob = sol.problem
+    model = prob.model
+    p = position(model, x)
+    start, goal = position(model, prob.x_init)[0], position(model, prob.x_goal)[0]
     fig = _figure(figsize=(7.5, 6.5), layout="constrained")
     ax = fig.add_subplot(projection="3d")
-    z_top = max(float(np.max(x[:, 2])), float(prob.x_goal[2])) + 0.5
-    z_bot = min(float(np.min(x[:, 2])), 0.0)
+    z_top = max(float(np.max(p[:, 2])), float(goal[2])) + 0.5
+    z_bot = min(float(np.min(p[:, 2])), 0.0)
     th = np.linspace(0, 2 * np.pi, 60)
     zz = np.linspace(z_bot, z_top, 2)
     for k, (cx, cy, rho) in enumerate(prob.obstacles):
@@ -250,13 +274,13 @@ def _path3d(sol: Any, x: np.ndarray, runs: list[tuple[str, Any]]) -> Figure:
                 lw=0.8,
                 label="clearance" if (k == 0 and z == z_bot) else None,
             )
-    ax.plot(x[:, 0], x[:, 1], x[:, 2], lw=2, label=f"plan ({sol.scheme}, N = {sol.nodes})")
+    ax.plot(p[:, 0], p[:, 1], p[:, 2], lw=2, label=f"plan ({sol.scheme}, N = {sol.nodes})")
     for label, s in runs:
         ok = np.all(np.isfinite(s.position), axis=1)
         pos = s.position[ok]
         ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], lw=1.2, label=f"{label} ({s.status})")
-    ax.scatter(*prob.x_init[:3], color="g", label="start")
-    ax.scatter(*prob.x_goal[:3], color="r", marker="*", s=80, label="goal")
+    ax.scatter(*start, color="g", label="start")
+    ax.scatter(*goal, color="r", marker="*", s=80, label="goal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")

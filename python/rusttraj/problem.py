@@ -9,7 +9,7 @@ import numpy as np
 
 from . import _core
 from ._validate import as_float_array, choice, finite, vector
-from .models import Ballbot, Model, Quadrotor, built_in
+from .models import BUILT_IN, Ballbot, Model, Quadrotor, built_in
 from .problem_terms import TERMS, TracedTerm, traced
 
 Bounds = tuple[np.ndarray, np.ndarray]
@@ -209,8 +209,9 @@ class Problem:
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-friendly description that `Problem.from_dict` rebuilds exactly. The
-        general terms are written as their traced tapes (not the callables), so the copy
-        evaluates bit for bit like the original."""
+        general terms are written as their traced tapes (not the callables), and so is a
+        user model (`user_model`: its tapes, names and facts), so the copy evaluates bit
+        for bit like the original; a built-in model is written by name and parameters."""
 
         def b(v: Bounds | None) -> Any:
             return None if v is None else [v[0].tolist(), v[1].tolist()]
@@ -231,16 +232,24 @@ class Problem:
             "terminal": self.terminal,
             "t_init": self.t_init,
             **{k: getattr(self, k).to_dict() for k in self.terms},
+            **({} if self._built_in_model() else {"user_model": self.model.to_dict()}),
         }
+
+    def _built_in_model(self) -> bool:
+        return type(self.model) is BUILT_IN.get(self.model.name)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Problem:
         """Inverse of `to_dict`."""
-        fields = {k: v for k, v in d.items() if k not in ("model", "params")}
+        fields = {k: v for k, v in d.items() if k not in ("model", "params", "user_model")}
         for k in TERMS:
             if fields.get(k) is not None:
                 fields[k] = TracedTerm.from_dict(fields[k])
-        return cls(built_in(d["model"], d["params"]), **fields)
+        if d.get("user_model") is None:
+            return cls(built_in(d["model"], d["params"]), **fields)
+        from .casadi_model import UserModel
+
+        return cls(UserModel.from_dict(d["user_model"]), **fields)
 
     def replace(self, **changes: Any) -> Problem:
         """A copy with the named constructor arguments changed (e.g. `x_init=`,

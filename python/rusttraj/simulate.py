@@ -110,8 +110,8 @@ class Accuracy:
 
 
 def position(model: Model, x: np.ndarray) -> np.ndarray:
-    """Positions `(K, 2)` (planar; `(K, 3)` xyz for the quadrotor) of states `(K, nx)`; NaN
-    for a model without a planar position."""
+    """Positions `(K, 2)` (planar; `(K, 3)` xyz for a model whose facts give a height, as
+    the quadrotor's) of states `(K, nx)`; NaN for a model without a planar position."""
     x = np.atleast_2d(np.asarray(x, dtype=np.float64))
     height = model.facts.height
     out = np.full((x.shape[0], 2 if height is None else 3), np.nan)

@@ -7,6 +7,7 @@ The definitions live in Rust (`crates/transcription/src/tasks.rs`); these return
 from __future__ import annotations
 
 from . import _core
+from .entry_point import is_entry_point, load_problem
 from .models import BUILT_IN, Ballbot, Quadrotor
 from .problem import Problem, ballbot_task, preset, quadrotor_task
 
@@ -24,12 +25,16 @@ def quadrotor(name: str = "cylinder", model: Quadrotor | None = None) -> Problem
     return quadrotor_task(name, model)
 
 
-def by_name(spec: str) -> Problem:
-    """`"ballbot/two_obstacles"` or `"quadrotor/cylinder"` as a Problem."""
+def by_name(spec: str, argument: str = "task") -> Problem:
+    """`"ballbot/two_obstacles"` or `"quadrotor/cylinder"` as a Problem; a name with a ':'
+    is an entry point `"module:function"` (`rt.entry_point.load_problem`), whose errors
+    name `argument`."""
+    if is_entry_point(spec):
+        return load_problem(spec, argument)
     robot, _, task = spec.partition("/")
     if robot not in BUILT_IN:
-        allowed = ", ".join(f"{name}/<task>" for name in BUILT_IN)
-        raise ValueError(f"task: unknown robot {robot!r} in {spec!r}; allowed: {allowed}")
+        allowed = ", ".join(f"{name}/<task>" for name in BUILT_IN) + " or module:function"
+        raise ValueError(f"{argument}: unknown robot {robot!r} in {spec!r}; allowed: {allowed}")
     model = BUILT_IN[robot]()
     names = model.task_names
     # A model with a single preset task may be named alone ("quadrotor").

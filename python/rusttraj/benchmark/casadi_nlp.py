@@ -7,6 +7,7 @@ by row."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import casadi as ca
@@ -119,6 +120,14 @@ def quadrotor_dynamics(params: dict[str, float]) -> ca.Function:
         (wp * (p["Ixx"] - p["Iyy"]) * wq + tau_z) / p["Izz"],
     )
     return ca.Function("f", [x, u], [xdot], ["x", "u"], ["xdot"])
+
+
+
+# The CasADi re-implementations of the built-in models, by model name (peer benchmarks).
+DYNAMICS: dict[str, Callable[[dict[str, float]], ca.Function]] = {
+    "ballbot": ballbot_dynamics,
+    "quadrotor": quadrotor_dynamics,
+}
 
 
 def transcribe(problem: Problem, scheme: str, nodes: int, f: ca.Function) -> dict[str, Any]:

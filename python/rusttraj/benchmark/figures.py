@@ -36,7 +36,8 @@ def _save(fig: Figure, directory: Path, name: str) -> str:
 
 
 def _short(task: str) -> str:
-    return task.split("/", 1)[1]
+    """A problem's name without its robot ("one_obstacle" of "ballbot/one_obstacle")."""
+    return task.split("/", 1)[-1]
 
 
 def _pick(runs: list[dict[str, Any]], order: tuple[str, ...]) -> dict[str, Any] | None:
@@ -241,6 +242,8 @@ def path(store: Store, exp: dict[str, Any], directory: Path) -> Built:
     if chosen is None:
         return []
     sol = Solution.from_dict(store.solution(chosen["key"]))
+    if not sol.problem.model.has_position:
+        return []  # nothing to draw a path of; the trajectories figures show every model
     acc = accuracy(sol)
     sims = {"closed loop (TVLQR)": acc.simulation} if acc.simulation is not None else {}
     fig = plot.path(sol, sim=sims)

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from ..models import Ballbot, Quadrotor
+from ..models import Model
 from ..problem import Problem
 from ..solve import solve
 from ..tasks import by_name
@@ -71,20 +71,25 @@ def _worst(fc: np.ndarray, other: np.ndarray) -> float:
     return float(np.max(np.abs(fc - other) / np.maximum(1.0, np.abs(other))))
 
 
-def verify_dynamics(f: Any, model: Ballbot | Quadrotor) -> float:
-    """Largest `|f_casadi - f| / max(1, |f|)` against rusttraj's `f` (and for the ballbot
-    the spec's values) at test points; raises if over 1e-12."""
+# Spec values of `f` at test points, by model name: (x, u, f).
+REFERENCE_VALUES = {"ballbot": TEST_POINTS}
+
+
+def verify_dynamics(f: Any, model: Model) -> float:
+    """Largest `|f_casadi - f| / max(1, |f|)` against rusttraj's `f` (and the spec's values
+    where the model has them, `REFERENCE_VALUES`) at the rest point and random points;
+    raises if over 1e-12."""
     worst = 0.0
-    if isinstance(model, Ballbot):
-        points = [(np.asarray(x, float), np.asarray(u, float)) for x, u, _ in TEST_POINTS]
-        for x, u, ref in TEST_POINTS:
-            worst = max(worst, _worst(np.asarray(f(x, u)).ravel(), np.asarray(ref)))
-    else:
-        rng = np.random.default_rng(0)
-        hover = (np.zeros(model.nx), np.full(model.nu, model.params["m"] * 9.81 / 4))
-        points = [hover] + [
-            (rng.uniform(-1.0, 1.0, model.nx), rng.uniform(0.0, 3.0, model.nu)) for _ in range(4)
-        ]
+    references = REFERENCE_VALUES.get(model.name, ())
+    for x, u, ref in references:
+        worst = max(worst, _worst(np.asarray(f(x, u)).ravel(), np.asarray(ref)))
+    rng = np.random.default_rng(0)
+    rest = np.asarray(model.facts.rest_input)
+    points = [(np.asarray(x, float), np.asarray(u, float)) for x, u, _ in references]
+    points += [(np.zeros(model.nx), rest)] + [
+        (rng.uniform(-1.0, 1.0, model.nx), rest + rng.uniform(-1.0, 1.0, model.nu))
+        for _ in range(4)
+    ]
     for x, u in points:
         worst = max(worst, _worst(np.asarray(f(x, u)).ravel(), model.f(x, u)))
     if worst > 1e-12:
@@ -93,10 +98,15 @@ def verify_dynamics(f: Any, model: Ballbot | Quadrotor) -> float:
 
 
 def _casadi_dynamics(problem: Problem) -> Any:
-    from .casadi_nlp import ballbot_dynamics, quadrotor_dynamics
+    from .casadi_nlp import DYNAMICS
 
     model = problem.model
-    f = (ballbot_dynamics if isinstance(model, Ballbot) else quadrotor_dynamics)(model.params)
+    if model.name not in DYNAMICS:
+        raise ValueError(
+            f"task: the peer benchmark has CasADi versions of {', '.join(DYNAMICS)} only, "
+            f"not of {model.name!r}"
+        )
+    f = DYNAMICS[model.name](model.params)
     verify_dynamics(f, model)
     return f
 
@@ -217,11 +227,13 @@ def compare(
     to `SAME_OBJECTIVE_RTOL`. A task is `goto` (the ballbot's) or `robot/task`; ballbot
     tasks run on `nodes` from the linear guess, the quadrotor on `quadrotor_nodes` from
     the zero guess."""
+    protocol = {"ballbot": (nodes, "linear"), "quadrotor": (quadrotor_nodes, "zero")}
     rows = []
     for spec in tasks:
         problem = by_name(spec if "/" in spec else f"ballbot/{spec}")
-        ballbot = isinstance(problem.model, Ballbot)
-        n, init = (nodes, "linear") if ballbot else (quadrotor_nodes, "zero")
+        if problem.model.name not in protocol:
+            raise ValueError(f"task: {spec!r} is not a task of {', '.join(protocol)}")
+        n, init = protocol[problem.model.name]
         for scheme in schemes:
             runs = {"casadi": _casadi(problem, scheme, n, init)}
             for solver in ("ipopt", *[s for s in solvers if s != "ipopt"]):

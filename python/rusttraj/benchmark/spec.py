@@ -8,7 +8,7 @@ measurement settings. TOML form (`rusttraj bench run SPEC.toml`):
     [[experiment]]
     name = "sweep"                   # unique; names the figures
     kind = "vs_nodes"                # table | trajectories | time_bars | vs_nodes | path | verification
-    tasks = ["ballbot/one_obstacle"]
+    tasks = ["ballbot/one_obstacle"]   # robot/task, or "module:function" (below)
     schemes = ["trapezoidal", "hermite_simpson"]
     nodes = { start = 10, stop = 50, step = 10 }     # or a list [10, 20, 30]
     inits = ["zero"]                 # zero | linear | incremental (needs init_from)
@@ -21,6 +21,12 @@ measurement settings. TOML form (`rusttraj bench run SPEC.toml`):
 A bad spec raises `SpecError` naming the key and its line, when it is loaded: unknown
 keys and values, solver options the solver rejects, limits that are not finite, N above
 100000, and sweeps of more than 1000 node counts per experiment or 20000 runs in all.
+
+A task is a built-in `robot/task` or an entry point `"module:function"`: a function of no
+arguments that returns an `rt.Problem` (a user's own model and task), imported as
+`import module` would, from the current directory first under `rusttraj bench run`. It is
+called once when the spec is loaded, so that a missing module or function, or a function
+that does not return a Problem, is a `SpecError` naming the key.
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import _core
+from ..entry_point import is_entry_point, load_problem
 
 KINDS = ("table", "trajectories", "time_bars", "vs_nodes", "path", "verification")
 SOLVERS = ("ipopt", "sqp")
@@ -236,6 +243,23 @@ class _Checker:
                 raise self.fail(path, f"unknown value {v!r}; allowed: {', '.join(allowed)}")
         return tuple(value)
 
+    def tasks(self, value: Any, path: tuple[Any, ...]) -> tuple[str, ...]:
+        """Built-in task names and entry points; each entry point is loaded once here."""
+        if isinstance(value, str):
+            value = [value]
+        if not isinstance(value, list) or not value:
+            raise self.fail(path, "expected a non-empty list of tasks")
+        for v in value:
+            if isinstance(v, str) and is_entry_point(v):
+                try:
+                    load_problem(v, "task")
+                except ValueError as exc:
+                    raise self.fail(path, str(exc)) from None
+            elif v not in TASKS:
+                allowed = ", ".join(TASKS) + " or module:function"
+                raise self.fail(path, f"unknown value {v!r}; allowed: {allowed}")
+        return tuple(value)
+
     def nodes(self, value: Any, path: tuple[Any, ...]) -> tuple[int, ...]:
         if isinstance(value, dict):
             extra = set(value) - {"start", "stop", "step"}
@@ -368,7 +392,7 @@ def parse_spec(data: dict[str, Any], name: str = "spec", text: str | None = None
             raise ck.fail(path + ("kind",), f"unknown kind {kind!r}; allowed: {', '.join(KINDS)}")
         solvers = ck.names(table["solvers"], path + ("solvers",), SOLVERS)
         inits = ck.names(table["inits"], path + ("inits",), INITS)
-        tasks = ck.names(table["tasks"], path + ("tasks",), TASKS)
+        tasks = ck.tasks(table["tasks"], path + ("tasks",))
         init_from = table.get("init_from")
         if "incremental" in inits:
             if not any(t in PREVIOUS_TASK for t in tasks):

@@ -11,7 +11,7 @@ from typing import Any
 from ..problem import Problem
 from ..solution import Solution
 from ..solve import solve
-from ..tasks import ballbot, quadrotor
+from ..tasks import ballbot, by_name
 from .metrics import passes
 
 # The paper's incremental initialisation: each ballbot task starts from the solution of
@@ -22,9 +22,12 @@ PREVIOUS_TASK = {
     "two_obstacles_bounds": "two_obstacles",
 }
 BALLBOT_TASKS = ("goto", "one_obstacle", "two_obstacles", "two_obstacles_bounds")
-# SNOPT through Drake's Python wheel on the quadrotor task, zero guess, N = 50, on this
-# machine class (the issue's figures) [s].
-SNOPT_DRAKE_SECONDS = {"hermite_simpson": 35.0, "trapezoidal": 6.5}
+# SNOPT through Drake's Python wheel, zero guess, N = 50, on this machine class (the
+# issue's figures) [s], by (task, scheme): measured on the quadrotor task only.
+SNOPT_DRAKE_SECONDS = {
+    ("quadrotor/cylinder", "hermite_simpson"): 35.0,
+    ("quadrotor/cylinder", "trapezoidal"): 6.5,
+}
 # Objectives closer than this (relative), passing every obstacle on the same side, are
 # the same local minimum.
 SAME_MINIMUM_RTOL = 1e-5
@@ -65,7 +68,7 @@ def default_cases(
 
 def problem(case: Case) -> Problem:
     """The case's Problem."""
-    return ballbot(case.task) if case.robot == "ballbot" else quadrotor(case.task)
+    return by_name(f"{case.robot}/{case.task}")
 
 
 def start(case: Case) -> str | Solution:
@@ -121,7 +124,7 @@ def compare(
             and passes(ipopt) == passes(sqp)
             and abs(sqp.objective - ipopt.objective) <= SAME_MINIMUM_RTOL * abs(ipopt.objective)
         )
-        snopt = SNOPT_DRAKE_SECONDS.get(case.scheme) if case.robot == "quadrotor" else None
+        snopt = SNOPT_DRAKE_SECONDS.get((f"{case.robot}/{case.task}", case.scheme))
         rows.append(
             {
                 "case": case,
