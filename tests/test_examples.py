@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import rusttraj as rt
+
 pytest.importorskip("casadi")
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -62,3 +64,12 @@ def test_brachistochrone_reaches_the_known_minimum_time(solver):
     # The final speed is free; without friction it is the energy-conserving one.
     drop = ex["START"][1] - sol.x[-1, 1]
     assert sol.x[-1, 2] == pytest.approx(np.sqrt(2 * ex["G"] * drop), rel=1e-4)
+
+
+def test_brachistochrone_plan_is_tracked_to_its_free_final_state():
+    """TVLQR and the simulation take the free final speed from the plan (not a NaN goal)."""
+    sol = load("brachistochrone")["plan"]("ipopt", nodes=50)
+    ctrl = rt.tvlqr(sol)
+    sim = rt.simulate(sol, ctrl, x0=np.asarray(sol.x[0]) + [0.0, 0.0, 0.01])
+    assert sim.ok, sim.status
+    assert np.isfinite(sim.final_error) and sim.final_error <= 0.05
