@@ -92,7 +92,7 @@ def test_controller_from_dict_rejects_an_unknown_model(plan):
         Controller.from_dict(d, model=rt.Ballbot())
 
 
-def test_controller_of_a_user_model_loads_with_the_model_given(tmp_path):
+def test_controller_of_a_user_model_loads_with_its_tapes_or_the_model_given(tmp_path):
     pytest.importorskip("casadi")
     from rusttraj.benchmark.user_model import casadi_ballbot
 
@@ -100,9 +100,12 @@ def test_controller_of_a_user_model_loads_with_the_model_given(tmp_path):
     assert sol.success
     ctrl = rt.tvlqr(sol)
     d = json.loads(json.dumps(ctrl.to_dict()))
-    loaded = Controller.from_dict(d, model=casadi_ballbot())
+    given = Controller.from_dict(d, model=casadi_ballbot())
+    stored = Controller.from_dict(d)  # the model from the tapes in the dict
+    assert stored.plan.model.name == "ballbot_casadi"
     for t, x in zip([0.0, 1.1, 9.0], _probe_states(sol, 3), strict=True):
-        assert np.array_equal(loaded.u(t, x), ctrl.u(t, x))
+        assert np.array_equal(given.u(t, x), ctrl.u(t, x))
+        assert np.array_equal(stored.u(t, x), ctrl.u(t, x))
 
 
 def test_solution_to_csv_has_named_columns_that_read_back_exactly(plan, tmp_path):

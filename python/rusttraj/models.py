@@ -192,6 +192,22 @@ def built_in(name: str, params: dict[str, float] | None = None) -> Model:
     if name not in BUILT_IN:
         raise ValueError(
             f"model: {name!r} is not a built-in model; allowed: {', '.join(BUILT_IN)} "
-            "(a user model is rebuilt with Model.from_casadi or by pickling)"
+            "(a user model is rebuilt with Model.from_casadi, from its dict or by pickling)"
         )
     return BUILT_IN[name](params=params)
+
+
+def is_built_in(model: Model) -> bool:
+    """Whether `model` is a built-in model, which a dict names by name and parameters (a
+    user model is written as its tapes)."""
+    return type(model) is BUILT_IN.get(model.name)
+
+
+def from_record(name: str, params: dict[str, float], user_model: dict[str, Any] | None) -> Model:
+    """The model a stored dict describes: a user model from its tapes (`user_model`, as
+    `UserModel.to_dict` wrote it), else the built-in model `name` with `params`."""
+    if user_model is None:
+        return built_in(name, params)
+    from .casadi_model import UserModel
+
+    return UserModel.from_dict(user_model)

@@ -9,7 +9,7 @@ import numpy as np
 
 from . import _core
 from ._validate import as_float_array, choice, finite, vector
-from .models import BUILT_IN, Ballbot, Model, Quadrotor, built_in
+from .models import Ballbot, Model, Quadrotor, from_record, is_built_in
 from .problem_terms import TERMS, TracedTerm, traced
 
 Bounds = tuple[np.ndarray, np.ndarray]
@@ -232,11 +232,8 @@ class Problem:
             "terminal": self.terminal,
             "t_init": self.t_init,
             **{k: getattr(self, k).to_dict() for k in self.terms},
-            **({} if self._built_in_model() else {"user_model": self.model.to_dict()}),
+            **({} if is_built_in(self.model) else {"user_model": self.model.to_dict()}),
         }
-
-    def _built_in_model(self) -> bool:
-        return type(self.model) is BUILT_IN.get(self.model.name)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Problem:
@@ -245,11 +242,7 @@ class Problem:
         for k in TERMS:
             if fields.get(k) is not None:
                 fields[k] = TracedTerm.from_dict(fields[k])
-        if d.get("user_model") is None:
-            return cls(built_in(d["model"], d["params"]), **fields)
-        from .casadi_model import UserModel
-
-        return cls(UserModel.from_dict(d["user_model"]), **fields)
+        return cls(from_record(d["model"], d["params"], d.get("user_model")), **fields)
 
     def replace(self, **changes: Any) -> Problem:
         """A copy with the named constructor arguments changed (e.g. `x_init=`,

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.polynomial import chebyshev
 
 from ._validate import as_float_array
-from .models import Model
+from .models import BUILT_IN, Model, from_record, is_built_in
 
 # Chebyshev-Gauss points per plan interval (polynomial degree CHEB_POINTS - 1).
 CHEB_POINTS = 8
@@ -338,7 +338,13 @@ class Controller:
 
         model = self.plan.model
         return {
-            "model": {"name": model.name, "params": model.params, "nx": model.nx, "nu": model.nu},
+            "model": {
+                "name": model.name,
+                "params": model.params,
+                "nx": model.nx,
+                "nu": model.nu,
+                **({} if is_built_in(model) else {"user_model": model.to_dict()}),
+            },
             "T": self.T,
             "plan_T": self.plan.T,
             "h": self.plan.h,
@@ -362,17 +368,17 @@ class Controller:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], model: Model | None = None) -> Controller:
-        """Inverse of `to_dict`. A built-in model is rebuilt from its name and parameters;
-        a user model (`Model.from_casadi`) has no such name: pass it as `model`."""
+        """Inverse of `to_dict`. The model is rebuilt from the dict (a built-in one from its
+        name and parameters, a user model from its tapes) unless `model` is given, which
+        must have the saved name and sizes."""
         saved = d["model"]
         if model is None:
-            models = {m._name: m for m in Model.__subclasses__() if m._name}
-            if saved["name"] not in models:
+            if saved.get("user_model") is None and saved["name"] not in BUILT_IN:
                 raise ValueError(
-                    f"model: {saved['name']!r} is not a built-in model ({', '.join(models)}); "
-                    "pass the model as from_dict(d, model=...)"
+                    f"model: {saved['name']!r} is not a built-in model ({', '.join(BUILT_IN)}) "
+                    "and the dict has no user_model; pass the model as from_dict(d, model=...)"
                 )
-            model = models[saved["name"]](params=saved["params"])
+            model = from_record(saved["name"], saved["params"], saved.get("user_model"))
         elif (model.name, model.nx, model.nu) != (saved["name"], saved["nx"], saved["nu"]):
             raise ValueError(
                 f"model: the controller was made for {saved['name']!r} (nx={saved['nx']}, "
