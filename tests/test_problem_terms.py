@@ -221,6 +221,8 @@ def test_problems_with_terms_pickle_and_round_trip_through_json():
     a, b = problem.transcribe("hermite_simpson", 5), copy.transcribe("hermite_simpson", 5)
     y = random_point(a, np.random.default_rng(1))
     assert a.objective(y) == b.objective(y)
+    user = rt.Problem.from_dict(json.loads(json.dumps(problem.to_dict())))
+    assert user.transcribe("hermite_simpson", 5).objective(y) == a.objective(y)
     built_in = ballbot_with_terminal_cost().replace(x_goal=[np.nan] + [0.0] * 9)
     d = json.loads(json.dumps(built_in.to_dict()))
     assert set(built_in.terms) == {"terminal_cost", "path_constraints"}
