@@ -1,26 +1,61 @@
 //! Exact derivatives of a model written once, generic over the scalar type.
 //!
-//! A model provides `eval<D: DualNum<f64> + Copy>(&self, x: &[D], u: &[D], out: &mut [D])`.
+//! A model provides `eval<D: Scalar>(&self, x: &[D], u: &[D], out: &mut [D])`.
 //! [`impl_dynamics_by_autodiff!`](crate::impl_dynamics_by_autodiff) turns it into a
-//! [`Dynamics`](crate::Dynamics) implementation:
+//! [`Dynamics`](crate::Dynamics) implementation by forward-mode automatic differentiation:
 //!
-//! - the Jacobian is one evaluation with `DualSVec64<NJ>`, seeded only on the `NJ`
-//!   variables of `z = (x, u)` that `f` depends on at all;
+//! - the Jacobian is assembled from a few column groups, each one evaluation of `f` with
+//!   the packed dual number `Packed<|S|>` ([`crate::packed`]) seeded on the group `S`
+//!   ([`jacobian_group`]); variables that `f` does not depend on are in no group. Two
+//!   narrow groups (the variables the expensive terms depend on; the rest: inputs that
+//!   enter through a few products, rates that only kinematic rows `qdot = v` copy) cost
+//!   less than one wide group;
 //! - the Hessian of `lam . f` is assembled from a few blocks, each one evaluation of `f`
-//!   with a small dual type: a diagonal block `S x S` with `Dual2SVec64<|S|>` seeded on
-//!   `S` ([`hessian_block_sym`]), an off-diagonal block `A x B` with
+//!   with a small num-dual type: a diagonal block `S x S` with `Dual2SVec64<|S|>` seeded
+//!   on `S` ([`hessian_block_sym`]), an off-diagonal block `A x B` with
 //!   `HyperDualSVec64<|A|, |B|>` seeded on `A` (first part) and `B` (second part)
 //!   ([`hessian_block_cross`]). Every other entry is structurally zero: variables that
 //!   enter `f` linearly, and pairs that never meet in a product (for control-affine
 //!   models, `u x u`). Small blocks are much cheaper than one wide `Dual2SVec64`: its
-//!   cost grows with the square of the number of seeded variables, and in each pass the
-//!   terms that do not depend on the seeded variables are evaluated as constants.
+//!   cost grows with the square of the number of seeded variables, and num-dual evaluates
+//!   the terms that do not depend on the seeded variables as constants (an absent
+//!   derivative is `None`), which a packed second-order number could not.
 //!
 //! The index lists are part of each model and are verified by the finite-difference
-//! tests over all of `z` and by a comparison with one dense `Dual2SVec64` over all of `z`.
+//! tests over all of `z` and by comparisons with one dense num-dual `DualSVec64` /
+//! `Dual2SVec64` over all of `z`.
 
+use crate::packed::Packed;
 use nalgebra::{Const, SMatrix, U1};
 use num_dual::{Derivative, Dual2SVec64, HyperDualSVec64};
+
+/// Writes the columns `active` (indices into `z = (x, u)`) of the `NX x (NX + NU)`
+/// row-major Jacobian `jac`, and `f` into `out`, from one evaluation of `f` with
+/// `Packed<N>` seeded on `active`.
+#[inline]
+pub fn jacobian_group<const NX: usize, const NU: usize, const N: usize>(
+    eval: impl FnOnce(&[Packed<N>; NX], &[Packed<N>; NU], &mut [Packed<N>; NX]),
+    (x, u): (&[f64], &[f64]),
+    active: &[usize; N],
+    out: &mut [f64],
+    jac: &mut [f64],
+) {
+    let seed = |i: usize, v: f64| match active.iter().position(|&a| a == i) {
+        Some(k) => Packed::variable(v, k),
+        None => Packed::constant(v),
+    };
+    let zx: [Packed<N>; NX] = std::array::from_fn(|i| seed(i, x[i]));
+    let zu: [Packed<N>; NU] = std::array::from_fn(|i| seed(NX + i, u[i]));
+    let mut fz = [Packed::<N>::constant(0.0); NX];
+    eval(&zx, &zu, &mut fz);
+    let nz = NX + NU;
+    for (i, fi) in fz.iter().enumerate() {
+        out[i] = fi.re;
+        for (k, &j) in active.iter().enumerate() {
+            jac[i * nz + j] = fi.eps[k];
+        }
+    }
+}
 
 /// Writes the diagonal block `active x active` of the Hessian of `lam . f` into the
 /// `nz x nz` row-major `hess` (`nz = NX + NU`), from one evaluation of `f` with
@@ -102,21 +137,18 @@ pub fn hessian_block_cross<const NX: usize, const NU: usize, const M: usize, con
 
 /// Implements [`Dynamics`](crate::Dynamics) for a model with a generic `eval`.
 ///
-/// Arguments: the type, `nx`, `nu`, the Jacobian's active indices into `z` (`NJ` of them),
-/// the Hessian's diagonal blocks `hess_sym` (each an index list and its length) and
-/// off-diagonal blocks `hess_cross` (`[rows](M) x [cols](N)`), and the model's name. The
-/// blocks must be disjoint and cover every structurally non-zero Hessian entry.
+/// Arguments: the type, `nx`, `nu`, the Jacobian's column groups `jac_groups` (each an
+/// index list into `z` and its length), the Hessian's diagonal blocks `hess_sym` (each an
+/// index list and its length) and off-diagonal blocks `hess_cross` (`[rows](M) x [cols](N)`), and the model's name. The
+/// groups must be disjoint and cover every variable `f` depends on; the blocks must be
+/// disjoint and cover every structurally non-zero Hessian entry.
 #[macro_export]
 macro_rules! impl_dynamics_by_autodiff {
     ($ty:ty, nx = $nx:literal, nu = $nu:literal,
-     jac_active = [$($ja:literal),+ $(,)?] ($nj:literal),
+     jac_groups = [$([$($ja:literal),+] ($nj:literal)),+ $(,)?],
      hess_sym = [$([$($s:literal),+] ($ns:literal)),+ $(,)?],
      hess_cross = [$([$($a:literal),+] ($na:literal) x [$($b:literal),+] ($nb:literal)),* $(,)?],
      name = $name:literal, states = $states:expr, inputs = $inputs:expr) => {
-        impl $ty {
-            const JAC_ACTIVE: [usize; $nj] = [$($ja),+];
-        }
-
         impl $crate::Dynamics for $ty {
             fn name(&self) -> &str {
                 $name
@@ -137,30 +169,17 @@ macro_rules! impl_dynamics_by_autodiff {
                 self.eval(&x[..$nx], &u[..$nu], &mut out[..$nx]);
             }
             fn jacobian(&self, x: &[f64], u: &[f64], out: &mut [f64], jac: &mut [f64]) {
-                use num_dual::{Derivative, DualSVec64};
-                type D = DualSVec64<$nj>;
-                let mut z = [D::from_re(0.0); $nx + $nu];
-                for (i, zi) in z.iter_mut().enumerate() {
-                    *zi = D::from_re(if i < $nx { x[i] } else { u[i - $nx] });
-                }
-                for (k, &i) in Self::JAC_ACTIVE.iter().enumerate() {
-                    z[i].eps = Derivative::derivative_generic(
-                        nalgebra::Const::<$nj>,
-                        nalgebra::U1,
-                        k,
-                    );
-                }
-                let mut fz = [D::from_re(0.0); $nx];
-                self.eval(&z[..$nx], &z[$nx..], &mut fz);
                 let nz = $nx + $nu;
                 jac[..$nx * nz].iter_mut().for_each(|v| *v = 0.0);
-                for (i, fi) in fz.iter().enumerate() {
-                    out[i] = fi.re;
-                    let eps = fi.eps.clone().unwrap_generic(nalgebra::Const::<$nj>, nalgebra::U1);
-                    for (k, &j) in Self::JAC_ACTIVE.iter().enumerate() {
-                        jac[i * nz + j] = eps[k];
-                    }
-                }
+                $(
+                    $crate::autodiff::jacobian_group::<$nx, $nu, $nj>(
+                        |x, u, out| self.eval(x, u, out),
+                        (x, u),
+                        &[$($ja),+],
+                        out,
+                        jac,
+                    );
+                )+
             }
             fn hessian(&self, x: &[f64], u: &[f64], lam: &[f64], hess: &mut [f64]) {
                 let nz = $nx + $nu;
@@ -259,17 +278,17 @@ pub fn probe_hessian_pattern(model: &(impl Dynamics + ?Sized)) -> Vec<bool> {
 #[cfg(test)]
 mod tests {
     use super::{hessian_block_cross, hessian_block_sym};
-    use num_dual::DualNum;
+    use crate::scalar::Scalar;
 
     /// A control-affine toy model, `nx = 2`, `nu = 1`.
-    fn toy<D: DualNum<f64> + Copy>(x: &[D], u: &[D], out: &mut [D]) {
-        out[0] = x[0] * x[0] * x[1] + x[0].sin() * u[0];
-        out[1] = x[1] * x[1] * x[1] + x[1].cos() * u[0];
+    fn toy<D: Scalar>(x: &[D], u: &[D], out: &mut [D]) {
+        out[0] = x[0] * x[0] * x[1] + x[0].sin_cos().0 * u[0];
+        out[1] = x[1] * x[1] * x[1] + x[1].sin_cos().1 * u[0];
     }
 
     #[test]
     fn blocks_write_exactly_their_entries() {
-        let (x, u, lam) = ([0.3, -0.7], [1.9], [0.6, -1.3]);
+        let (x, u, lam): ([f64; 2], [f64; 1], [f64; 2]) = ([0.3, -0.7], [1.9], [0.6, -1.3]);
         let (l0, l1) = (lam[0], lam[1]);
         let want = {
             let h00 = l0 * (2.0 * x[1] - x[0].sin() * u[0]);

@@ -6,7 +6,7 @@
 
 use crate::facts::{owned, ModelFacts};
 use crate::params::{define_parameters, ParamError, Parameters};
-use num_dual::DualNum;
+use crate::scalar::Scalar;
 
 define_parameters! {
     /// Physical parameters of the ballbot (docs/ballbot.md section 2). Provenance: masses, ball
@@ -103,7 +103,7 @@ struct Terms<D> {
     crcp: D,
 }
 
-impl<D: DualNum<f64> + Copy> Terms<D> {
+impl<D: Scalar> Terms<D> {
     /// `E^T v`.
     fn et(&self, v: [D; 3]) -> [D; 3] {
         [
@@ -152,7 +152,7 @@ impl Ballbot {
         }
     }
 
-    fn terms<D: DualNum<f64> + Copy>(&self, eta: [D; 3], deta: [D; 3]) -> Terms<D> {
+    fn terms<D: Scalar>(&self, eta: [D; 3], deta: [D; 3]) -> Terms<D> {
         let (sr, cr) = eta[0].sin_cos();
         let (sp, cp) = eta[1].sin_cos();
         let (sy, cy) = eta[2].sin_cos();
@@ -200,7 +200,7 @@ impl Ballbot {
     }
 
     /// Generalised input forces `Q = S(q) u` (docs/ballbot.md 4.2), ordered `(eta, th)`.
-    fn input_forces<D: DualNum<f64> + Copy>(&self, t: &Terms<D>, u: &[D]) -> [D; 5] {
+    fn input_forces<D: Scalar>(&self, t: &Terms<D>, u: &[D]) -> [D; 5] {
         let s2 = std::f64::consts::FRAC_1_SQRT_2;
         let h3 = 3f64.sqrt() / 2.0;
         let k = self.derived.k_w * s2;
@@ -218,7 +218,7 @@ impl Ballbot {
 
     /// The state derivative, generic over the scalar type (docs/ballbot.md 4.3). The 5x5 solve
     /// eliminates the ball block in closed form (Schur complement, then Cramer's rule).
-    pub fn eval<D: DualNum<f64> + Copy>(&self, x: &[D], u: &[D], out: &mut [D]) {
+    pub fn eval<D: Scalar>(&self, x: &[D], u: &[D], out: &mut [D]) {
         let eta = [x[0], x[2], x[4]];
         let deta = [x[1], x[3], x[5]];
         let t = self.terms(eta, deta);
@@ -336,7 +336,7 @@ impl Ballbot {
 
 /// Solves the symmetric 3x3 system `m y = rhs` by the adjugate (Cramer's rule), reading
 /// only the upper triangle of `m`.
-fn solve_sym3<D: DualNum<f64> + Copy>(m: &[[D; 3]; 3], rhs: &[D; 3]) -> [D; 3] {
+fn solve_sym3<D: Scalar>(m: &[[D; 3]; 3], rhs: &[D; 3]) -> [D; 3] {
     let c00 = m[1][1] * m[2][2] - m[1][2] * m[1][2];
     let c01 = m[0][2] * m[1][2] - m[0][1] * m[2][2];
     let c02 = m[0][1] * m[1][2] - m[0][2] * m[1][1];
@@ -356,11 +356,15 @@ fn solve_sym3<D: DualNum<f64> + Copy>(m: &[[D; 3]; 3], rhs: &[D; 3]) -> [D; 3] {
 // angle-dependent coefficients) and the inputs, which enter through the angle-dependent
 // input matrix only (control-affine). Hence the Hessian blocks angles x angles,
 // rates x rates and angles x (rates, inputs); rates x inputs and inputs x inputs are zero.
+// The Jacobian's two column groups: the torso angles and rates, which every term depends
+// on, and the rest (the ball rates 7, 9 enter only the kinematic rows; the inputs only the
+// input forces); the two narrow passes cost less than one over all 11 (crates/dynamics
+// benches).
 crate::impl_dynamics_by_autodiff!(
     Ballbot,
     nx = 10,
     nu = 3,
-    jac_active = [0, 1, 2, 3, 4, 5, 7, 9, 10, 11, 12](11),
+    jac_groups = [[0, 1, 2, 3, 4, 5](6), [7, 9, 10, 11, 12](5)],
     hess_sym = [[0, 2, 4](3), [1, 3, 5](3)],
     hess_cross = [[0, 2, 4](3) x [1, 3, 5, 10, 11, 12](6)],
     name = "ballbot",

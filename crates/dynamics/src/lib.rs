@@ -3,9 +3,9 @@
 //! Every model implements [`Dynamics`]: the continuous dynamics `xdot = f(x, u)`, its
 //! Jacobian `[df/dx | df/du]`, and the Hessian of `lam . f(x, u)` with respect to
 //! `z = (x, u)` that a Lagrangian Hessian needs. The models write `f` once, generic over
-//! the scalar type ([`num_dual::DualNum`]); the derivatives come from forward-mode
-//! automatic differentiation seeded only on the variables each model actually depends on
-//! (see [`autodiff`]).
+//! the scalar type ([`Scalar`]); the derivatives come from forward-mode automatic
+//! differentiation in packed dual numbers ([`packed`]), seeded only on the variables each
+//! model actually depends on (see [`autodiff`]), and are tested against num-dual's.
 //!
 //! Built-in models: [`Ballbot`] (docs/ballbot.md) and [`Quadrotor`] (docs/quadrotor.md).
 //! User models are [`TapeModel`]s: expression tapes (see [`tape`]) for `f`, its sparse
@@ -14,8 +14,10 @@
 pub mod autodiff;
 mod ballbot;
 mod facts;
+pub mod packed;
 mod params;
 mod quadrotor;
+mod scalar;
 pub mod tape;
 mod tape_model;
 
@@ -23,6 +25,7 @@ pub use ballbot::{Ballbot, BallbotParams};
 pub use facts::ModelFacts;
 pub use params::{ParamError, Parameters};
 pub use quadrotor::{Quadrotor, QuadrotorParams};
+pub use scalar::Scalar;
 pub use tape::{Tape, TapeError};
 pub use tape_model::{ModelInfo, TapeModel};
 

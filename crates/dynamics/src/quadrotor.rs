@@ -2,7 +2,7 @@
 
 use crate::facts::{owned, ModelFacts};
 use crate::params::{define_parameters, ParamError, Parameters};
-use num_dual::DualNum;
+use crate::scalar::Scalar;
 
 define_parameters! {
     /// Physical parameters of the quadrotor (docs/quadrotor.md section 2). Provenance: mass,
@@ -84,7 +84,7 @@ impl Quadrotor {
 
     /// The state derivative, generic over the scalar type, evaluated in the order of
     /// docs/quadrotor.md 3.2 so that the check values match to the last bit or two.
-    pub fn eval<D: DualNum<f64> + Copy>(&self, x: &[D], u: &[D], out: &mut [D]) {
+    pub fn eval<D: Scalar>(&self, x: &[D], u: &[D], out: &mut [D]) {
         let p = &self.params;
         let (sphi, cphi) = x[3].sin_cos();
         let (sth, cth) = x[4].sin_cos();
@@ -116,12 +116,13 @@ impl Quadrotor {
 // (3..6), the body rates (9..12: products with each other and with the attitude) and the
 // thrusts (12..16, through products with the attitude only: control-affine); the
 // velocities enter linearly. Hence the Hessian blocks attitude x attitude, rates x rates
-// and attitude x (rates, thrusts); rates x thrusts and thrusts x thrusts are zero.
+// and attitude x (rates, thrusts); rates x thrusts and thrusts x thrusts are zero. The
+// Jacobian is one column group: the terms are cheap, and a split measured slower.
 crate::impl_dynamics_by_autodiff!(
     Quadrotor,
     nx = 12,
     nu = 4,
-    jac_active = [3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15](13),
+    jac_groups = [[3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15](13)],
     hess_sym = [[3, 4, 5](3), [9, 10, 11](3)],
     hess_cross = [[3, 4, 5](3) x [9, 10, 11, 12, 13, 14, 15](7)],
     name = "quadrotor",

@@ -1,7 +1,7 @@
 //! Exact Jacobians and Hessians against central finite differences at random points, and
 //! the declared sparsity patterns against the values.
 
-use num_dual::{Derivative, Dual2SVec64};
+use num_dual::{Derivative, Dual2SVec64, DualSVec64};
 use rusttraj_dynamics::{Ballbot, Dynamics, Quadrotor};
 
 /// A small deterministic generator (no test dependency on a RNG crate).
@@ -165,6 +165,64 @@ fn block_hessians_equal_the_dense_dual2_hessian() {
     for (z, lam) in random_points(&quadrotor, &mut rng, 20) {
         let dense = dense_hessian::<16>(|x, u, out| quadrotor.eval(x, u, out), 12, &z, &lam);
         assert_matches_dense(&quadrotor, &z, &lam, &dense);
+    }
+}
+
+/// `f` and its Jacobian from one plain num-dual `DualSVec64` seeded on all of `z`: the
+/// reference for the packed column groups.
+fn dense_jacobian<const NZ: usize>(
+    eval: impl FnOnce(&[DualSVec64<NZ>], &[DualSVec64<NZ>], &mut [DualSVec64<NZ>]),
+    nx: usize,
+    z: &[f64],
+) -> (Vec<f64>, Vec<f64>) {
+    let mut zd: [DualSVec64<NZ>; NZ] = std::array::from_fn(|i| DualSVec64::from_re(z[i]));
+    for (k, zk) in zd.iter_mut().enumerate() {
+        zk.eps = Derivative::derivative_generic(nalgebra::Const::<NZ>, nalgebra::U1, k);
+    }
+    let mut fz = vec![DualSVec64::<NZ>::from_re(0.0); nx];
+    eval(&zd[..nx], &zd[nx..], &mut fz);
+    let f = fz.iter().map(|fi| fi.re).collect();
+    let jac = fz
+        .iter()
+        .flat_map(|fi| {
+            let eps = fi.eps.unwrap_generic(nalgebra::Const::<NZ>, nalgebra::U1);
+            (0..NZ).map(move |j| eps[j])
+        })
+        .collect();
+    (f, jac)
+}
+
+fn assert_jacobian_matches_dense(model: &dyn Dynamics, z: &[f64], dense: &(Vec<f64>, Vec<f64>)) {
+    let (nx, nz) = (model.nx(), model.nz());
+    let mut f = vec![f64::NAN; nx];
+    let mut jac = vec![f64::NAN; nx * nz];
+    model.jacobian(&z[..nx], &z[nx..], &mut f, &mut jac);
+    let close = |got: f64, want: f64| (got - want).abs() <= 1e-12 * want.abs().max(1.0);
+    for i in 0..nx {
+        assert!(close(f[i], dense.0[i]), "{}: f{i}", model.name());
+        for j in 0..nz {
+            let (got, want) = (jac[i * nz + j], dense.1[i * nz + j]);
+            assert!(
+                close(got, want),
+                "{}: df{i}/dz{j}: packed {got:e}, num-dual {want:e}",
+                model.name()
+            );
+        }
+    }
+}
+
+#[test]
+fn packed_jacobians_equal_the_dense_num_dual_jacobian() {
+    let mut rng = Lcg(99);
+    let ballbot = Ballbot::default();
+    for (z, _) in random_points(&ballbot, &mut rng, 50) {
+        let dense = dense_jacobian::<13>(|x, u, out| ballbot.eval(x, u, out), 10, &z);
+        assert_jacobian_matches_dense(&ballbot, &z, &dense);
+    }
+    let quadrotor = Quadrotor::default();
+    for (z, _) in random_points(&quadrotor, &mut rng, 50) {
+        let dense = dense_jacobian::<16>(|x, u, out| quadrotor.eval(x, u, out), 12, &z);
+        assert_jacobian_matches_dense(&quadrotor, &z, &dense);
     }
 }
 
