@@ -38,7 +38,9 @@ struct Scratch {
     mid_f: Vec<f64>,
     /// Jacobians at the midpoints.
     mid_jac: Vec<f64>,
-    /// Local dense defect Jacobian, `nx x W`.
+    /// Local dense defect Jacobian, `nx x W` (Euler, trapezoidal). Hermite-Simpson keeps
+    /// the same room for the products of the midpoint Jacobian's state columns with both
+    /// node Jacobians and with `f_k - f_{k+1}` (`nx x nz`, `nx x nz`, `nx`).
     local_jac: Vec<f64>,
     /// Local dense Lagrangian Hessian, `W x W`.
     local_hess: Vec<f64>,
@@ -133,6 +135,9 @@ pub struct Transcription {
     jac_cols: Vec<usize>,
     /// Structural entries `(row, local col)` of one interval's defect block.
     defect_entries: Vec<(usize, usize)>,
+    /// Structural entries `(i, q)` of the model Jacobian's state columns (`q < nx`): the
+    /// terms of `J_c C` (Hermite-Simpson).
+    jac_state_entries: Vec<(usize, usize)>,
     hess_rows: Vec<usize>,
     hess_cols: Vec<usize>,
     /// Lower-triangle entries `(i, j)` of a node block (`nz x nz`).
@@ -181,6 +186,7 @@ impl Transcription {
             jac_rows: vec![],
             jac_cols: vec![],
             defect_entries: vec![],
+            jac_state_entries: vec![],
             hess_rows: vec![],
             hess_cols: vec![],
             node_hess_entries: vec![],
@@ -196,6 +202,11 @@ impl Transcription {
         };
         t.blocks = TermBlocks::new(&t);
         t.defect_entries = t.defect_pattern();
+        let jac_pattern = t.problem.model.jacobian_pattern();
+        t.jac_state_entries = (0..nx)
+            .flat_map(|i| (0..nx).map(move |q| (i, q)))
+            .filter(|&(i, q)| jac_pattern[i * nz + q])
+            .collect();
         t.node_hess_entries = t.node_hessian_pattern();
         t.interval_hess_entries = t.interval_hessian_pattern();
         (t.c_cols, t.hg_cols) = t.midpoint_product_columns();
@@ -973,9 +984,13 @@ impl Nlp for Transcription {
             self.eval_midpoints(y, true);
         }
         let mut d = std::mem::take(&mut self.scratch.local_jac);
-        let mut c = std::mem::take(&mut self.scratch.c);
         let per = self.defect_entries.len();
         for k in 0..self.nodes - 1 {
+            let out = &mut values[k * per..(k + 1) * per];
+            if self.scheme == Scheme::HermiteSimpson {
+                self.hermite_simpson_defect_values(k, dt, &mut d, out);
+                continue;
+            }
             let s = &self.scratch;
             let (ja, jb) = (
                 &s.jac[k * nx * nz..(k + 1) * nx * nz],
@@ -987,51 +1002,24 @@ impl Nlp for Transcription {
                 let r = &mut d[i * w..(i + 1) * w];
                 r[i] = -1.0;
                 r[nz + i] = 1.0;
-                match self.scheme {
-                    Scheme::Euler => {
-                        for j in 0..nz {
-                            r[j] -= dt * ja[i * nz + j];
-                        }
-                        r[w - 1] = -fa[i];
+                if self.scheme == Scheme::Euler {
+                    for j in 0..nz {
+                        r[j] -= dt * ja[i * nz + j];
                     }
-                    Scheme::Trapezoidal => {
-                        for j in 0..nz {
-                            r[j] -= dt / 2.0 * ja[i * nz + j];
-                            r[nz + j] -= dt / 2.0 * jb[i * nz + j];
-                        }
-                        r[w - 1] = -(fa[i] + fb[i]) / 2.0;
+                    r[w - 1] = -fa[i];
+                } else {
+                    for j in 0..nz {
+                        r[j] -= dt / 2.0 * ja[i * nz + j];
+                        r[nz + j] -= dt / 2.0 * jb[i * nz + j];
                     }
-                    Scheme::HermiteSimpson => {
-                        for j in 0..nz {
-                            r[j] -= dt / 6.0 * ja[i * nz + j];
-                            r[nz + j] -= dt / 6.0 * jb[i * nz + j];
-                        }
-                        r[w - 1] = -(fa[i] + 4.0 * s.mid_f[k * nx + i] + fb[i]) / 6.0;
-                    }
+                    r[w - 1] = -(fa[i] + fb[i]) / 2.0;
                 }
             }
-            let out = &mut values[k * per..(k + 1) * per];
-            if self.scheme == Scheme::HermiteSimpson {
-                // - (4 dT / 6) J_c C on the structural entries, over C's non-zero rows only.
-                self.fill_c(k, dt, &mut c);
-                let jc = &self.scratch.mid_jac[k * nx * nz..(k + 1) * nx * nz];
-                let scale = 4.0 / 6.0 * dt;
-                for (v, &(i, l)) in out.iter_mut().zip(&self.defect_entries) {
-                    let col = &c[l * nz..(l + 1) * nz];
-                    let jc_c: f64 = self.c_cols[l]
-                        .iter()
-                        .map(|&q| jc[i * nz + q] * col[q])
-                        .sum();
-                    *v = d[i * w + l] - scale * jc_c;
-                }
-            } else {
-                for (v, &(i, l)) in out.iter_mut().zip(&self.defect_entries) {
-                    *v = d[i * w + l];
-                }
+            for (v, &(i, l)) in out.iter_mut().zip(&self.defect_entries) {
+                *v = d[i * w + l];
             }
         }
         self.scratch.local_jac = d;
-        self.scratch.c = c;
         let mut idx = (self.nodes - 1) * per;
         let terminal = self.terminal_rows();
         values[idx..idx + terminal]
@@ -1138,7 +1126,7 @@ impl Nlp for Transcription {
                 // Only the structural entries of C' H_g C, over the structural non-zeros of
                 // C and H_g (C is half identity, plus node Jacobian rows for the states).
                 let mut c = std::mem::take(&mut s.c);
-                self.fill_c_from(&s, k, dt, &mut c);
+                self.fill_c(&s, k, dt, &mut c);
                 s.hc.iter_mut().for_each(|v| *v = 0.0);
                 for l in 0..w {
                     let hc = &mut s.hc[l * nz..(l + 1) * nz];
@@ -1196,14 +1184,53 @@ impl Nlp for Transcription {
 }
 
 impl Transcription {
-    /// The explicit `C = d(x_c, u_c)/d(z_k, z_{k+1}, dT)` of interval `k`, column-major
-    /// (`W` columns of `nz`), into `c`, from the node values in the scratch space.
-    fn fill_c(&self, k: usize, dt: f64, c: &mut [f64]) {
-        self.fill_c_from(&self.scratch, k, dt, c);
+    /// Interval `k`'s Hermite-Simpson defect Jacobian on its structural entries, into
+    /// `out`: `(-I | I | 0)`, `-dT/6 (J_k | J_{k+1} | 0)` and the dT column, and
+    /// `-(4 dT/6) J_c C` through the midpoint. `C` is used in its block form,
+    /// `C = (E/2 + dT/8 J_k | E/2 - dT/8 J_{k+1} | (f_k - f_{k+1})/8)` with the `J` and `f`
+    /// terms in the state rows only, so `J_c C` needs only the products of `J_c`'s
+    /// structural state columns with the node Jacobians, into `prod` (see
+    /// `Scratch::local_jac`).
+    fn hermite_simpson_defect_values(&self, k: usize, dt: f64, prod: &mut [f64], out: &mut [f64]) {
+        let (nx, nz, s) = (self.nx, self.nz, &self.scratch);
+        let (b, r) = (nx * nz, nx);
+        let (ja, jb) = (&s.jac[k * b..(k + 1) * b], &s.jac[(k + 1) * b..(k + 2) * b]);
+        let jc = &s.mid_jac[k * b..(k + 1) * b];
+        let (fa, fb) = (&s.f[k * r..(k + 1) * r], &s.f[(k + 1) * r..(k + 2) * r]);
+        let fc = &s.mid_f[k * r..(k + 1) * r];
+        let (pa, rest) = prod.split_at_mut(nx * nz);
+        let (pb, pd) = rest.split_at_mut(nx * nz);
+        pa.iter_mut().for_each(|v| *v = 0.0);
+        pb.iter_mut().for_each(|v| *v = 0.0);
+        pd.iter_mut().for_each(|v| *v = 0.0);
+        for &(i, q) in &self.jac_state_entries {
+            let a = jc[i * nz + q];
+            let (ra, rb) = (&ja[q * nz..(q + 1) * nz], &jb[q * nz..(q + 1) * nz]);
+            let (oa, ob) = (&mut pa[i * nz..(i + 1) * nz], &mut pb[i * nz..(i + 1) * nz]);
+            for j in 0..nz {
+                oa[j] += a * ra[j];
+                ob[j] += a * rb[j];
+            }
+            pd[i] += a * (fa[q] - fb[q]);
+        }
+        let scale = 4.0 / 6.0 * dt;
+        for (v, &(i, l)) in out.iter_mut().zip(&self.defect_entries) {
+            let unit = |j: usize| if i == j { 1.0 } else { 0.0 };
+            *v = if l < nz {
+                let e = i * nz + l;
+                -unit(l) - dt / 6.0 * ja[e] - scale * (0.5 * jc[e] + dt / 8.0 * pa[e])
+            } else if l < 2 * nz {
+                let e = i * nz + l - nz;
+                unit(l - nz) - dt / 6.0 * jb[e] - scale * (0.5 * jc[e] - dt / 8.0 * pb[e])
+            } else {
+                -(fa[i] + 4.0 * fc[i] + fb[i]) / 6.0 - scale * pd[i] / 8.0
+            };
+        }
     }
 
-    /// As [`Self::fill_c`], from the node values in `s`.
-    fn fill_c_from(&self, s: &Scratch, k: usize, dt: f64, c: &mut [f64]) {
+    /// The explicit `C = d(x_c, u_c)/d(z_k, z_{k+1}, dT)` of interval `k`, column-major
+    /// (`W` columns of `nz`), into `c`, from the node values in `s`.
+    fn fill_c(&self, s: &Scratch, k: usize, dt: f64, c: &mut [f64]) {
         let (nx, nz) = (self.nx, self.nz);
         let w = 2 * nz + 1;
         c.iter_mut().for_each(|v| *v = 0.0);
