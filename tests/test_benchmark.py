@@ -258,3 +258,13 @@ def test_spec_format_example_parses():
     runs = parse_spec(tomllib.loads(textwrap.dedent(example))).runs()
     assert len(runs) == 20
     assert {r.time_limit for r in runs} == {30.0}
+
+
+def test_other_optima_are_known_per_task_not_per_model():
+    from rusttraj.benchmark.report import _other_optimum
+
+    row = {"task": "quadrotor/cylinder", "nodes": 50, "objective": 60.0}
+    assert _other_optimum(row)
+    assert not _other_optimum(row | {"objective": 54.06})
+    assert not _other_optimum(row | {"nodes": 20})
+    assert not _other_optimum(row | {"task": "user_tasks:point_mass"})

@@ -20,9 +20,9 @@ from .findings import findings
 from .store import NAMES, Store, StoreError
 
 GENERIC_TABLE_MAX_ROWS = 40
-# docs/quadrotor.md 6.3: from N = 25 on, J above 55 is another local optimum (e.g. a flip).
-QUADROTOR_OTHER_OPTIMUM = 55.0
-QUADROTOR_REFERENCE_NODES = 25
+# Known other local optima, by task: (from N, J above): docs/quadrotor.md 6.3, from N = 25
+# on, J above 55 is another local optimum of the cylinder task (e.g. a flip).
+OTHER_OPTIMA = {"quadrotor/cylinder": (25, 55.0)}
 
 
 @dataclass
@@ -159,7 +159,11 @@ def _series_summary(runs: list[dict[str, Any]]) -> Block:
 
 
 def _other_optimum(r: dict[str, Any]) -> bool:
-    return r["nodes"] >= QUADROTOR_REFERENCE_NODES and r["objective"] > QUADROTOR_OTHER_OPTIMUM
+    """Whether a converged run of a task with a known other local optimum is at it."""
+    if r["task"] not in OTHER_OPTIMA:
+        return False
+    nodes, objective = OTHER_OPTIMA[r["task"]]
+    return r["nodes"] >= nodes and r["objective"] > objective
 
 
 def _verification(runs: list[dict[str, Any]]) -> list[Block]:
