@@ -24,9 +24,22 @@
 //! changes values only, and the symbolic analysis is done once. The factorised matrix is
 //! regularised (`+eps` on the `P` block, `-eps` on the rows of `W`); iterative refinement
 //! against the unregularised system removes the perturbation.
+//!
+//! The elastic QP `min 1/2 d'Pd + q'd + nu sum t  s.t.  A d + s = b + t` (slacks `t >= 0`
+//! relaxing every row, both ways on the equality rows) is solved on the same KKT matrix.
+//! At its solution a relaxed row (`t_r > 0`) has the dual `+-nu`, fixed: its term
+//! `+-nu a_r` moves into the linear cost and the row leaves the KKT system like an
+//! inactive one. A working set of the elastic QP is thus a state per row (inactive,
+//! active, relaxed upwards or downwards; rows without slacks, such as variable bounds,
+//! are never relaxed); the slack columns never enter the factorisation
+//! (they would be columns with a zero diagonal), and a change between inactive and relaxed
+//! changes the right-hand side only. Its optimality conditions add `|z_r| <= nu` on the
+//! active rows and the sign of the violation on the relaxed ones.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettings};
+use std::collections::hash_map::DefaultHasher;
+use std::hash::{Hash, Hasher};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 /// Static regularisation of the factorised KKT matrix.
@@ -60,6 +73,51 @@ pub(crate) struct QpSolution<'a> {
     pub s: &'a mut [f64],
 }
 
+/// The working sets a correction loop has tried, by hash. The correction rule is
+/// deterministic (the next working set depends on the current one only), so a working set
+/// seen before starts a cycle that never reaches the optimum.
+#[derive(Default)]
+struct Tried(Vec<u64>);
+
+impl Tried {
+    /// Records `set`; false if it was tried before.
+    fn first_visit<T: Hash + ?Sized>(&mut self, set: &T) -> bool {
+        let mut hasher = DefaultHasher::new();
+        set.hash(&mut hasher);
+        let key = hasher.finish();
+        if self.0.contains(&key) {
+            return false;
+        }
+        self.0.push(key);
+        true
+    }
+}
+
+/// The state of a constraint row in a working set of the elastic QP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub(crate) enum RowState {
+    /// Not binding and not relaxed (inequality rows only): dual zero.
+    Inactive,
+    /// Binding: the row holds with equality, its dual within `[-nu, nu]` (`[0, nu]` for an
+    /// inequality row).
+    Active,
+    /// Relaxed with `a_r d > b_r`: dual `+nu`.
+    Above,
+    /// Relaxed with `a_r d < b_r` (equality rows only): dual `-nu`.
+    Below,
+}
+
+impl RowState {
+    /// The fixed dual of a relaxed row as a multiple of `nu`; zero otherwise.
+    fn relaxed_sign(self) -> f64 {
+        match self {
+            RowState::Above => 1.0,
+            RowState::Below => -1.0,
+            RowState::Inactive | RowState::Active => 0.0,
+        }
+    }
+}
+
 /// The KKT matrix over all rows, its factorisation and the working set it was built for.
 pub(crate) struct ActiveSetQp {
     n: usize,
@@ -83,6 +141,8 @@ pub(crate) struct ActiveSetQp {
     working: Vec<bool>,
     /// The predicted active set for the next solve, if any.
     predicted: Option<Vec<bool>>,
+    /// The predicted row states for the next elastic solve, if any.
+    predicted_elastic: Option<Vec<RowState>>,
     rhs: Vec<f64>,
     x: Vec<f64>,
     residual: Vec<f64>,
@@ -144,6 +204,7 @@ impl ActiveSetQp {
             fresh: false,
             working: vec![false; n_rows],
             predicted: None,
+            predicted_elastic: None,
             rhs: vec![0.0; dim],
             x: vec![0.0; dim],
             residual: vec![0.0; dim],
@@ -157,9 +218,11 @@ impl ActiveSetQp {
         self.fresh = false;
     }
 
-    /// Forgets the predicted active set (the next solve goes to the interior-point method).
+    /// Forgets the predicted active set and row states (the next solve goes to the
+    /// interior-point method).
     pub(crate) fn forget(&mut self) {
         self.predicted = None;
+        self.predicted_elastic = None;
     }
 
     /// Predicts the active set of the next QP from a QP solution: the equality rows and
@@ -184,9 +247,97 @@ impl ActiveSetQp {
         }
     }
 
-    /// Solves the QP on the predicted active set, correcting it up to `max_changes` times.
-    /// Returns false (keeping the corrected prediction) if no working set tried satisfies
-    /// the QP's optimality conditions to `tol`.
+    /// Predicts the active set of the next plain QP from an elastic solution: the rows it
+    /// holds or relaxes (a relaxed row is expected to bind once the linearisation is
+    /// feasible).
+    pub(crate) fn predict_from_elastic(&mut self) {
+        if let Some(states) = self.predicted_elastic.as_ref() {
+            self.predicted = Some(states.iter().map(|&s| s != RowState::Inactive).collect());
+        }
+    }
+
+    /// Predicts the row states of the next elastic QP from an interior-point solution of
+    /// the elastic QP: `z` and `s` the (unscaled) duals and slacks of the rows, and for each
+    /// row its relaxation `t_up` (of `a_r d > b_r`) and `t_down` (of `a_r d < b_r`) with the
+    /// duals `w_up`, `w_down` of their bounds `t >= 0`. A relaxation is predicted where it
+    /// exceeds its bound's dual, an active row where its dual exceeds its slack.
+    pub(crate) fn predict_elastic(
+        &mut self,
+        z: &[f64],
+        s: &[f64],
+        relaxations: impl Iterator<Item = ((f64, f64), (f64, f64))>,
+    ) {
+        let n_eq = self.n_eq;
+        let states = self
+            .predicted_elastic
+            .get_or_insert_with(|| vec![RowState::Inactive; z.len()]);
+        for (r, (state, ((t_up, w_up), (t_down, w_down)))) in
+            states.iter_mut().zip(relaxations).enumerate()
+        {
+            *state = if t_up > w_up {
+                RowState::Above
+            } else if t_down > w_down {
+                RowState::Below
+            } else if r < n_eq || z[r] > s[r] {
+                RowState::Active
+            } else {
+                RowState::Inactive
+            };
+        }
+    }
+
+    /// Solves the elastic QP with penalty `nu` (relaxing the rows marked in `relaxable`) on
+    /// the predicted row states, correcting them up to `max_changes` times (the primal-dual
+    /// active-set rule extended by the dual bound `nu`). On success `out` holds the step,
+    /// the duals (`+-nu` on relaxed rows) and the slacks (zero on active and relaxed rows),
+    /// and the final states become the next prediction. Returns false if no prediction
+    /// exists or no state tried is optimal to `tol`.
+    pub(crate) fn solve_elastic(
+        &mut self,
+        data: &QpData<'_>,
+        (nu, relaxable): (f64, &[bool]),
+        out: &mut QpSolution<'_>,
+        max_changes: usize,
+        tol: f64,
+    ) -> bool {
+        let Some(mut states) = self.predicted_elastic.take() else {
+            return false;
+        };
+        let mut solved = false;
+        let mut active = vec![false; self.n_rows];
+        let mut tried = Tried::default();
+        for _ in 0..=max_changes {
+            if !tried.first_visit(states.as_slice()) {
+                break;
+            }
+            for (a, &state) in active.iter_mut().zip(&states) {
+                *a = state == RowState::Active;
+            }
+            if !self.fresh || self.working != active {
+                self.working.copy_from_slice(&active);
+                if !self.factorize(data) {
+                    break;
+                }
+            }
+            if !self.solve_kkt(data, Some((&states, nu))) {
+                break;
+            }
+            if self.check_elastic(data, (nu, relaxable), out, &mut states, tol) {
+                solved = true;
+                break;
+            }
+        }
+        self.predicted_elastic = Some(states);
+        if solved {
+            self.solves += 1;
+        }
+        solved
+    }
+
+    /// Solves the QP on the predicted active set, correcting it up to `max_changes` times
+    /// (stopping early at a working set tried before: a cycle). Returns false (keeping the
+    /// corrected prediction) if no working set tried satisfies the QP's optimality
+    /// conditions to `tol`.
     pub(crate) fn solve(
         &mut self,
         data: &QpData<'_>,
@@ -198,14 +349,18 @@ impl ActiveSetQp {
             return false;
         };
         let mut solved = false;
+        let mut tried = Tried::default();
         for _ in 0..=max_changes {
+            if !tried.first_visit(active.as_slice()) {
+                break;
+            }
             if !self.fresh || self.working != active {
                 self.working.copy_from_slice(&active);
                 if !self.factorize(data) {
                     break;
                 }
             }
-            if !self.solve_kkt(data) {
+            if !self.solve_kkt(data, None) {
                 break;
             }
             if self.check(data, out, &mut active, tol) {
@@ -267,14 +422,23 @@ impl ActiveSetQp {
     }
 
     /// Solves the unregularised KKT system of the working set by iterative refinement;
-    /// the solution `(d, z)` is left in `self.x`. False if it does not converge.
-    fn solve_kkt(&mut self, data: &QpData<'_>) -> bool {
+    /// the solution `(d, z)` is left in `self.x`. `relaxed` gives the row states and the
+    /// penalty of an elastic QP, whose relaxed rows add `+-nu a_r` to the linear cost.
+    /// False if it does not converge.
+    fn solve_kkt(&mut self, data: &QpData<'_>, relaxed: Option<(&[RowState], f64)>) -> bool {
         let Some(factor) = self.factor.as_mut() else {
             return false;
         };
         let n = self.n;
         for (t, &q) in self.rhs[..n].iter_mut().zip(data.q) {
             *t = -q;
+        }
+        if let Some((states, nu)) = relaxed {
+            for (col, t) in self.rhs[..n].iter_mut().enumerate() {
+                for k in data.a.colptr[col]..data.a.colptr[col + 1] {
+                    *t -= nu * states[data.a.rowval[k]].relaxed_sign() * data.a.nzval[k];
+                }
+            }
         }
         for (r, t) in self.rhs[n..].iter_mut().enumerate() {
             *t = if self.working[r] { data.b[r] } else { 0.0 };
@@ -343,6 +507,77 @@ impl ActiveSetQp {
             } else {
                 *z_out = 0.0;
                 *s_out = s_out.max(0.0);
+            }
+        }
+        true
+    }
+}
+
+impl ActiveSetQp {
+    /// The elastic counterpart of [`ActiveSetQp::check`]: an active relaxable row's dual
+    /// must lie in `[-nu, nu]` (`[0, nu]` for an inequality row), a relaxed row must be violated in its
+    /// direction, an inactive row must hold. Violations update `states`: a dual beyond
+    /// `nu` relaxes the row, a negative inequality dual drops it, a relaxed row that holds
+    /// and an inactive row that is violated become active.
+    fn check_elastic(
+        &self,
+        data: &QpData<'_>,
+        (nu, relaxable): (f64, &[bool]),
+        out: &mut QpSolution<'_>,
+        states: &mut [RowState],
+        tol: f64,
+    ) -> bool {
+        let (n, n_eq) = (self.n, self.n_eq);
+        let (d, z) = self.x.split_at(n);
+        out.s.copy_from_slice(data.b);
+        for (col, &d_col) in d.iter().enumerate() {
+            for k in data.a.colptr[col]..data.a.colptr[col + 1] {
+                out.s[data.a.rowval[k]] -= data.a.nzval[k] * d_col;
+            }
+        }
+        let primal_tol = tol * (1.0 + data.b.iter().fold(0.0_f64, |m, v| m.max(v.abs())));
+        let dual_tol = tol * (1.0 + nu);
+        let mut optimal = true;
+        for (r, state) in states.iter_mut().enumerate() {
+            let (zr, sr, soft) = (z[r], out.s[r], relaxable[r]);
+            let next = match *state {
+                RowState::Active if soft && zr > nu + dual_tol => RowState::Above,
+                RowState::Active if soft && r < n_eq && zr < -nu - dual_tol => RowState::Below,
+                RowState::Active if r >= n_eq && zr < -dual_tol => RowState::Inactive,
+                RowState::Inactive if sr < -primal_tol => RowState::Active,
+                RowState::Above if sr > primal_tol => RowState::Active,
+                RowState::Below if sr < -primal_tol => RowState::Active,
+                other => other,
+            };
+            if next != *state {
+                *state = next;
+                optimal = false;
+            }
+        }
+        if !optimal {
+            return false;
+        }
+        out.d.copy_from_slice(d);
+        for (r, (state, (z_out, s_out))) in states
+            .iter()
+            .zip(out.z.iter_mut().zip(out.s.iter_mut()))
+            .enumerate()
+        {
+            match state {
+                RowState::Active => {
+                    let bound = if relaxable[r] { nu } else { f64::INFINITY };
+                    let lower = if r < n_eq { -bound } else { 0.0 };
+                    *z_out = z[r].clamp(lower, bound);
+                    *s_out = 0.0;
+                }
+                RowState::Above | RowState::Below => {
+                    *z_out = nu * state.relaxed_sign();
+                    *s_out = 0.0;
+                }
+                RowState::Inactive => {
+                    *z_out = 0.0;
+                    *s_out = s_out.max(0.0);
+                }
             }
         }
         true
@@ -594,6 +829,219 @@ mod tests {
         assert!(
             repaired >= 10,
             "the active-set rule repaired only {repaired} of 20"
+        );
+    }
+
+    /// The elastic QP of `qp` with penalty `nu` in Clarabel form: variables `(d, t)`, one
+    /// slack per inequality row (`a d - t <= b`) and two per equality row
+    /// (`a d + t_down - t_up = b`), rows `t >= 0` appended, and its row states derived by
+    /// [`ActiveSetQp::predict_elastic`] from Clarabel's solution.
+    fn clarabel_elastic(qp: &RandomQp, nu: f64) -> (Vec<f64>, Vec<RowState>) {
+        let (n, rows) = (qp.a.n, qp.a.m);
+        let mut slacks = Vec::new();
+        for r in (0..rows).filter(|&r| relaxable(qp, r)) {
+            if r < qp.n_eq {
+                slacks.push((r, 1.0));
+            }
+            slacks.push((r, -1.0));
+        }
+        let n_t = slacks.len();
+        let mut p_colptr = qp.p.colptr.clone();
+        p_colptr.resize(n + n_t + 1, qp.p.nzval.len());
+        let p = CscMatrix::new(
+            n + n_t,
+            n + n_t,
+            p_colptr,
+            qp.p.rowval.clone(),
+            qp.p.nzval.clone(),
+        );
+        let (mut colptr, mut rowval, mut nzval) =
+            (qp.a.colptr.clone(), qp.a.rowval.clone(), qp.a.nzval.clone());
+        for (k, &(row, coef)) in slacks.iter().enumerate() {
+            rowval.extend([row, rows + k]);
+            nzval.extend([coef, -1.0]);
+            colptr.push(rowval.len());
+        }
+        let a = CscMatrix::new(rows + n_t, n + n_t, colptr, rowval, nzval);
+        let mut q = qp.q.clone();
+        q.resize(n + n_t, nu);
+        let mut b = qp.b.clone();
+        b.resize(rows + n_t, 0.0);
+        let cones = [
+            SupportedConeT::ZeroConeT(qp.n_eq),
+            SupportedConeT::NonnegativeConeT(rows + n_t - qp.n_eq),
+        ];
+        let settings = DefaultSettings {
+            verbose: false,
+            tol_gap_abs: 1e-11,
+            tol_gap_rel: 1e-11,
+            tol_feas: 1e-11,
+            ..DefaultSettings::default()
+        };
+        let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).unwrap();
+        solver.solve();
+        assert_eq!(solver.solution.status, SolverStatus::Solved);
+        let sol = &solver.solution;
+        let mut relaxations = vec![((0.0, 0.0), (0.0, 0.0)); rows];
+        for (k, &(row, coef)) in slacks.iter().enumerate() {
+            let pair = (sol.x[n + k], sol.z[rows + k]);
+            if coef < 0.0 {
+                relaxations[row].0 = pair;
+            } else {
+                relaxations[row].1 = pair;
+            }
+        }
+        let mut active_set = ActiveSetQp::new(&qp.p, &qp.a, qp.n_eq);
+        active_set.predict_elastic(&sol.z[..rows], &sol.s[..rows], relaxations.into_iter());
+        let states = active_set.predicted_elastic.take().unwrap();
+        (sol.x[..n].to_vec(), states)
+    }
+
+    /// Whether row `r` of the test QPs has slacks: all but every fourth inequality row
+    /// (hard rows, like the variable bounds of the SQP).
+    fn relaxable(qp: &RandomQp, r: usize) -> bool {
+        r < qp.n_eq || !r.is_multiple_of(4)
+    }
+
+    /// A random QP whose constraints are inconsistent: more equality rows than variables
+    /// are too many to hold at once, so the elastic QP relaxes some of them. The hard rows
+    /// keep the feasible point of [`random_qp`].
+    fn random_infeasible_qp(seed: u64) -> RandomQp {
+        let mut qp = random_qp(seed, 8, 10, 10);
+        let mut rng = Lcg(seed + 7);
+        for r in 0..qp.a.m {
+            if relaxable(&qp, r) {
+                qp.b[r] += 0.5 * rng.next();
+            }
+        }
+        qp
+    }
+
+    fn solve_elastic_from(
+        qp: &RandomQp,
+        nu: f64,
+        states: &[RowState],
+        max_changes: usize,
+    ) -> Option<(Vec<f64>, Vec<f64>)> {
+        let (n, rows) = (qp.a.n, qp.a.m);
+        let mut active_set = ActiveSetQp::new(&qp.p, &qp.a, qp.n_eq);
+        active_set.predicted_elastic = Some(states.to_vec());
+        let (mut d, mut z, mut s) = (vec![0.0; n], vec![0.0; rows], vec![0.0; rows]);
+        let data = QpData {
+            p: &qp.p,
+            a: &qp.a,
+            q: &qp.q,
+            b: &qp.b,
+        };
+        let mut out = QpSolution {
+            d: &mut d,
+            z: &mut z,
+            s: &mut s,
+        };
+        let soft: Vec<bool> = (0..rows).map(|r| relaxable(qp, r)).collect();
+        active_set
+            .solve_elastic(&data, (nu, &soft), &mut out, max_changes, 1e-10)
+            .then_some((d, z))
+    }
+
+    /// The largest violation of the optimality conditions of
+    /// `min 1/2 d'Pd + q'd + nu (sum_ineq max(0, v_r) + sum_eq |v_r|)` over the relaxable
+    /// rows, `v = A d - b`, subject to the hard rows `v_r <= 0`, by `(d, z)`: stationarity
+    /// `Pd + q + A'z = 0`, `z` in `[0, nu]` (`[-nu, nu]` on equality rows; `z >= 0` and
+    /// `v <= 0` on hard rows), `z = +-nu` where a relaxable row is violated and `z = 0`
+    /// where an inequality holds strictly.
+    fn l1_violation(qp: &RandomQp, nu: f64, d: &[f64], z: &[f64]) -> f64 {
+        let mut stat = qp.q.clone();
+        let mut v: Vec<f64> = qp.b.iter().map(|b| -b).collect();
+        for col in 0..qp.p.n {
+            for k in qp.p.colptr[col]..qp.p.colptr[col + 1] {
+                let (row, p) = (qp.p.rowval[k], qp.p.nzval[k]);
+                stat[row] += p * d[col];
+                if row != col {
+                    stat[col] += p * d[row];
+                }
+            }
+            for k in qp.a.colptr[col]..qp.a.colptr[col + 1] {
+                let (row, a) = (qp.a.rowval[k], qp.a.nzval[k]);
+                stat[col] += a * z[row];
+                v[row] += a * d[col];
+            }
+        }
+        let mut worst = stat.iter().fold(0.0_f64, |m, s| m.max(s.abs()));
+        for r in 0..qp.a.m {
+            if !relaxable(qp, r) {
+                worst = worst.max(-z[r]).max(v[r]);
+                if v[r] < -1e-9 {
+                    worst = worst.max(z[r].abs());
+                }
+                continue;
+            }
+            let lower = if r < qp.n_eq { -nu } else { 0.0 };
+            worst = worst.max(lower - z[r]).max(z[r] - nu);
+            if v[r] > 1e-9 {
+                worst = worst.max((nu - z[r]).abs());
+            } else if v[r] < -1e-9 {
+                let expected = if r < qp.n_eq { -nu } else { 0.0 };
+                worst = worst.max((z[r] - expected).abs());
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn the_elastic_states_of_the_clarabel_solution_give_its_step() {
+        let mut relaxed = 0;
+        for seed in 0..20 {
+            let qp = random_infeasible_qp(200 + seed);
+            let nu = 2.0;
+            let (d, states) = clarabel_elastic(&qp, nu);
+            relaxed += states
+                .iter()
+                .filter(|s| matches!(s, RowState::Above | RowState::Below))
+                .count();
+            let (d2, z2) = solve_elastic_from(&qp, nu, &states, 0).expect("the optimal states");
+            let violation = l1_violation(&qp, nu, &d2, &z2);
+            assert!(
+                violation < 1e-9,
+                "seed {seed}: optimality violated by {violation}"
+            );
+            assert!(
+                max_diff(&d, &d2) < 1e-6,
+                "seed {seed}: d differs from Clarabel"
+            );
+        }
+        assert!(
+            relaxed >= 20,
+            "only {relaxed} relaxed rows: the QPs are not elastic"
+        );
+    }
+
+    #[test]
+    fn wrong_elastic_states_are_repaired_by_corrections() {
+        let mut repaired = 0;
+        for seed in 0..20 {
+            let qp = random_infeasible_qp(300 + seed);
+            let nu = 2.0;
+            let (d, states) = clarabel_elastic(&qp, nu);
+            // The states of a neighbouring QP: the same matrices, other right-hand sides.
+            let mut other = random_infeasible_qp(300 + seed);
+            let mut rng = Lcg(seed);
+            for b in other.b.iter_mut() {
+                *b += 0.05 * rng.next();
+            }
+            let (_, other_states) = clarabel_elastic(&other, nu);
+            if let Some((d2, z2)) = solve_elastic_from(&qp, nu, &other_states, 15) {
+                assert!(l1_violation(&qp, nu, &d2, &z2) < 1e-9, "seed {seed}");
+                assert!(
+                    max_diff(&d, &d2) < 1e-6,
+                    "seed {seed}: repaired step differs"
+                );
+                repaired += usize::from(other_states != states);
+            }
+        }
+        assert!(
+            repaired >= 5,
+            "corrections repaired only {repaired} of 20 predictions"
         );
     }
 }

@@ -52,6 +52,8 @@ pub(crate) struct QpSubproblem {
     jac_slots: Vec<(usize, usize, f64)>,
     /// `(row, coefficient)` of each elastic slack in the constraint rows.
     slacks: Vec<(usize, f64)>,
+    /// Whether each constraint row has elastic slacks (the variable-bound rows have none).
+    relaxable: Vec<bool>,
     settings: DefaultSettings<f64>,
     /// The warm-started solve on the predicted active set, if enabled.
     active_set: Option<ActiveSetQp>,
@@ -125,6 +127,10 @@ impl QpSubproblem {
             ..DefaultSettings::default()
         };
 
+        let mut relaxable = vec![false; n_rows];
+        for &(r, _) in &slacks {
+            relaxable[r] = true;
+        }
         let active_set = options
             .qp_warm_start
             .then(|| ActiveSetQp::new(&p, &a, layout.n_eq));
@@ -145,6 +151,7 @@ impl QpSubproblem {
             },
             jac_slots,
             slacks,
+            relaxable,
             settings,
             elastic: None,
             d: vec![0.0; n],
@@ -299,13 +306,36 @@ impl QpSubproblem {
         self.finish(start, iters, outcome)
     }
 
-    /// Solves the elastic QP with penalty `nu`; the duals are returned unscaled (bounded
-    /// by `nu` in magnitude for the constraint rows).
+    /// Solves the elastic QP with penalty `nu`: on the predicted row states if that succeeds
+    /// (see [`ActiveSetQp::solve_elastic`]), else with Clarabel. The duals are returned
+    /// unscaled (bounded by `nu` in magnitude for the constraint rows). The solution's row
+    /// states predict the next elastic QP, and its active and relaxed rows the next plain
+    /// QP's active set.
     pub(crate) fn solve_elastic(&mut self, nu: f64) -> QpOutcome {
         let start = Instant::now();
-        // The elastic step relaxes rows: its active set predicts nothing about the next QP.
         if let Some(active_set) = self.active_set.as_mut() {
-            active_set.forget();
+            let data = QpData {
+                p: &self.plain.p,
+                a: &self.plain.a,
+                q: &self.plain.q,
+                b: &self.plain.b,
+            };
+            let mut out = QpSolution {
+                d: &mut self.d,
+                z: &mut self.z,
+                s: &mut self.s,
+            };
+            let elastic = (nu, self.relaxable.as_slice());
+            if active_set.solve_elastic(
+                &data,
+                elastic,
+                &mut out,
+                self.active_set_changes,
+                self.qp_tol,
+            ) {
+                active_set.predict_from_elastic();
+                return self.finish(start, 0, QpOutcome::Solved);
+            }
         }
         let (n, n_rows) = (self.n, self.n_rows);
         if self.elastic.is_none() {
@@ -330,6 +360,20 @@ impl QpSubproblem {
                     *dst = nu * src;
                 }
                 self.s.copy_from_slice(&sol.s[..n_rows]);
+                if let Some(active_set) = self.active_set.as_mut() {
+                    // (t, nu w) of each row's relaxations; coefficient -1 relaxes a d > b.
+                    let mut relaxations = vec![((0.0, 0.0), (0.0, 0.0)); n_rows];
+                    for (k, &(row, coef)) in self.slacks.iter().enumerate() {
+                        let pair = (sol.x[n + k], nu * sol.z[n_rows + k]);
+                        if coef < 0.0 {
+                            relaxations[row].0 = pair;
+                        } else {
+                            relaxations[row].1 = pair;
+                        }
+                    }
+                    active_set.predict_elastic(&self.z, &self.s, relaxations.into_iter());
+                    active_set.predict_from_elastic();
+                }
             }
         }
         // The elastic QP is always feasible; an infeasibility report is a numerical failure.
