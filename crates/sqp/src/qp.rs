@@ -275,17 +275,7 @@ impl QpSubproblem {
     pub(crate) fn solve(&mut self) -> QpOutcome {
         let start = Instant::now();
         if let Some(active_set) = self.active_set.as_mut() {
-            let data = QpData {
-                p: &self.plain.p,
-                a: &self.plain.a,
-                q: &self.plain.q,
-                b: &self.plain.b,
-            };
-            let mut out = QpSolution {
-                d: &mut self.d,
-                z: &mut self.z,
-                s: &mut self.s,
-            };
+            let (data, mut out) = warm_view(&self.plain, &mut self.d, &mut self.z, &mut self.s);
             if active_set.solve(&data, &mut out, self.active_set_changes, self.qp_tol) {
                 active_set.predict(&self.z, &self.s);
                 return self.finish(start, 0, QpOutcome::Solved);
@@ -314,17 +304,7 @@ impl QpSubproblem {
     pub(crate) fn solve_elastic(&mut self, nu: f64) -> QpOutcome {
         let start = Instant::now();
         if let Some(active_set) = self.active_set.as_mut() {
-            let data = QpData {
-                p: &self.plain.p,
-                a: &self.plain.a,
-                q: &self.plain.q,
-                b: &self.plain.b,
-            };
-            let mut out = QpSolution {
-                d: &mut self.d,
-                z: &mut self.z,
-                s: &mut self.s,
-            };
+            let (data, mut out) = warm_view(&self.plain, &mut self.d, &mut self.z, &mut self.s);
             let elastic = (nu, self.relaxable.as_slice());
             if active_set.solve_elastic(
                 &data,
@@ -475,6 +455,22 @@ pub(crate) fn constraint_matrix(
         CscMatrix::new(layout.n_rows, n, colptr, rowval, nzval),
         jac_slots,
     )
+}
+
+/// The active-set solve's view of the plain QP's data and of the solution buffers.
+fn warm_view<'a>(
+    plain: &'a ClarabelQp,
+    d: &'a mut [f64],
+    z: &'a mut [f64],
+    s: &'a mut [f64],
+) -> (QpData<'a>, QpSolution<'a>) {
+    let data = QpData {
+        p: &plain.p,
+        a: &plain.a,
+        q: &plain.q,
+        b: &plain.b,
+    };
+    (data, QpSolution { d, z, s })
 }
 
 /// The cone list: zero cone then nonnegative cone, omitting empty ones.
