@@ -158,6 +158,27 @@ def _bench_sqp(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_ipopt_options(args: argparse.Namespace) -> int:
+    import json
+
+    from .benchmark import ipopt_options as m
+
+    cases = m.preset_cases(args.stride)
+    wanted = set(args.sets) or set(m.SET_NAMES)
+    unknown = wanted - set(m.SET_NAMES)
+    if unknown:
+        return _fail(f"--sets: unknown {sorted(unknown)}; allowed: {list(m.SET_NAMES)}")
+    sets = [s for s in m.OPTION_SETS if s.name == "defaults" or s.name in wanted]
+    rows = m.measure(
+        cases, args.solvers, sets, progress=lambda what: print(what, file=sys.stderr, flush=True)
+    )
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(rows, fh, indent=1)
+    print(m.format_table(m.summary(rows)))
+    return 0
+
+
 def _bench_replan(args: argparse.Namespace) -> int:
     from .benchmark.replan import (
         FULL_TASKS,
@@ -450,6 +471,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     peers.add_argument("--repeats", type=_positive, default=3)
     peers.set_defaults(func=_bench_peers)
+    opts = bench_sub.add_parser(
+        "ipopt-options",
+        help="IPOPT option sets on the paper preset's IPOPT runs, as ratios to the defaults",
+    )
+    opts.add_argument(
+        "--stride", type=_positive, default=1, help="keep every STRIDE-th N of the N sweep"
+    )
+    opts.add_argument(
+        "--solvers", nargs="+", default=["ipopt", "ipopt_native"], choices=["ipopt", "ipopt_native"]
+    )
+    opts.add_argument(
+        "--sets",
+        nargs="+",
+        default=[],
+        metavar="SET",
+        help="option sets besides the defaults (default: all of them)",
+    )
+    opts.add_argument("--json", metavar="FILE", help="also write every solve as JSON")
+    opts.set_defaults(func=_bench_ipopt_options)
     user = bench_sub.add_parser(
         "user-model",
         help="the ballbot from CasADi expressions vs the native model: graph transfer, "
