@@ -71,15 +71,23 @@ def test_bad_sqp_options_name_the_option(options, words):
         assert w in str(info.value)
 
 
-def test_ctrl_c_stops_the_solve_with_status_interrupted():
+def test_ctrl_c_stops_the_solve_with_status_interrupted(monkeypatch):
     # With the merit globalisation, one_obstacle from the zero guess runs for hundreds of
-    # iterations without converging (the failure the funnel default removes).
-    prob = rt.tasks.ballbot("one_obstacle")
-    timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
-    timer.start()
+    # iterations without converging (the failure the funnel default removes). SIGINT is
+    # sent 0.2 s after the solve has entered Rust, so a slow set-up on a loaded machine
+    # cannot make it arrive in Python code instead.
+    timers = []
+    original = rt._core.solve_sqp
+
+    def solve_then_interrupt(*args):
+        timers.append(threading.Timer(0.2, lambda: os.kill(os.getpid(), signal.SIGINT)))
+        timers[-1].start()
+        return original(*args)
+
+    monkeypatch.setattr("rusttraj._core.solve_sqp", solve_then_interrupt)
     try:
         sol = rt.solve(
-            prob,
+            rt.tasks.ballbot("one_obstacle"),
             scheme="hermite_simpson",
             nodes=100,
             solver="sqp",
@@ -87,7 +95,9 @@ def test_ctrl_c_stops_the_solve_with_status_interrupted():
             options={"globalization": "merit", "max_wall_time": 60.0},
         )
     finally:
-        timer.cancel()
+        for timer in timers:
+            timer.cancel()
+    assert len(timers) == 1
     assert sol.status == "interrupted" and not sol.success
 
 
