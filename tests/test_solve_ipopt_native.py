@@ -2,8 +2,6 @@
 on cyipopt-wheels' libipopt, against the cyipopt path on the same NLPs."""
 
 import os
-import signal
-import threading
 
 import numpy as np
 import pytest
@@ -81,26 +79,12 @@ def test_library_paths_are_found():
     assert library_path(library_path("cyipopt")) == library_path("cyipopt")
 
 
-def test_ctrl_c_stops_the_solve_with_status_interrupted(monkeypatch):
-    # two_obstacles_bounds from the zero guess takes IPOPT hundreds of iterations. SIGINT
-    # is sent 0.2 s after the solve has entered Rust, so a slow set-up on a loaded machine
-    # cannot make it arrive in Python code instead.
-    timers = []
-    original = rt._core.solve_ipopt_native
-
-    def solve_then_interrupt(*args):
-        timers.append(threading.Timer(0.2, lambda: os.kill(os.getpid(), signal.SIGINT)))
-        timers[-1].start()
-        return original(*args)
-
-    monkeypatch.setattr("rusttraj._core.solve_ipopt_native", solve_then_interrupt)
-    prob = rt.tasks.ballbot("two_obstacles_bounds")
-    try:
-        sol = rt.solve(prob, nodes=100, solver="ipopt_native", init="zero")
-    finally:
-        for timer in timers:
-            timer.cancel()
-    assert len(timers) == 1
+def test_ctrl_c_stops_the_solve_with_status_interrupted(ctrl_c_inside):
+    # two_obstacles_bounds from the zero guess takes IPOPT hundreds of iterations.
+    ctrl_c_inside("solve_ipopt_native")
+    sol = rt.solve(
+        rt.tasks.ballbot("two_obstacles_bounds"), nodes=100, solver="ipopt_native", init="zero"
+    )
     assert sol.status == "interrupted" and not sol.success
     assert np.all(np.isfinite(sol.y))
 

@@ -1,9 +1,5 @@
 """The Rust SQP on the paper's NLPs through `rt.solve(..., solver="sqp")`."""
 
-import os
-import signal
-import threading
-
 import numpy as np
 import pytest
 from kkt_check import kkt_residual
@@ -71,33 +67,18 @@ def test_bad_sqp_options_name_the_option(options, words):
         assert w in str(info.value)
 
 
-def test_ctrl_c_stops_the_solve_with_status_interrupted(monkeypatch):
+def test_ctrl_c_stops_the_solve_with_status_interrupted(ctrl_c_inside):
     # With the merit globalisation, one_obstacle from the zero guess runs for hundreds of
-    # iterations without converging (the failure the funnel default removes). SIGINT is
-    # sent 0.2 s after the solve has entered Rust, so a slow set-up on a loaded machine
-    # cannot make it arrive in Python code instead.
-    timers = []
-    original = rt._core.solve_sqp
-
-    def solve_then_interrupt(*args):
-        timers.append(threading.Timer(0.2, lambda: os.kill(os.getpid(), signal.SIGINT)))
-        timers[-1].start()
-        return original(*args)
-
-    monkeypatch.setattr("rusttraj._core.solve_sqp", solve_then_interrupt)
-    try:
-        sol = rt.solve(
-            rt.tasks.ballbot("one_obstacle"),
-            scheme="hermite_simpson",
-            nodes=100,
-            solver="sqp",
-            init="zero",
-            options={"globalization": "merit", "max_wall_time": 60.0},
-        )
-    finally:
-        for timer in timers:
-            timer.cancel()
-    assert len(timers) == 1
+    # iterations without converging (the failure the funnel default removes).
+    ctrl_c_inside("solve_sqp")
+    sol = rt.solve(
+        rt.tasks.ballbot("one_obstacle"),
+        scheme="hermite_simpson",
+        nodes=100,
+        solver="sqp",
+        init="zero",
+        options={"globalization": "merit", "max_wall_time": 60.0},
+    )
     assert sol.status == "interrupted" and not sol.success
 
 
