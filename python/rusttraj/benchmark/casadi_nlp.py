@@ -122,7 +122,6 @@ def quadrotor_dynamics(params: dict[str, float]) -> ca.Function:
     return ca.Function("f", [x, u], [xdot], ["x", "u"], ["xdot"])
 
 
-
 # The CasADi re-implementations of the built-in models, by model name (peer benchmarks).
 DYNAMICS: dict[str, Callable[[dict[str, float]], ca.Function]] = {
     "ballbot": ballbot_dynamics,
