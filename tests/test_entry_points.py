@@ -109,7 +109,9 @@ def test_a_user_model_problem_round_trips_through_json_bit_for_bit(rng):
     assert b.facts.state_units == a.facts.state_units == ["m", "m", "m/s", "m/s"]
     x, u, lam = rng.normal(size=(5, 4)), rng.normal(size=(5, 2)), rng.normal(size=(5, 4))
     assert np.array_equal(b.f(x, u), a.f(x, u))
-    assert all(np.array_equal(p, q) for p, q in zip(b.jacobians(x, u), a.jacobians(x, u), strict=True))
+    assert all(
+        np.array_equal(p, q) for p, q in zip(b.jacobians(x, u), a.jacobians(x, u), strict=True)
+    )
     assert np.array_equal(b.hessian(x, u, lam), a.hessian(x, u, lam))
     tr_a, tr_b = prob.transcribe("trapezoidal", 12), again.transcribe("trapezoidal", 12)
     y = tr_a.initial_guess("linear")
@@ -132,4 +134,3 @@ def test_built_in_dicts_are_unchanged():
     d = rt.tasks.ballbot("goto").to_dict()
     assert "entry_point" not in d
     assert rt.Problem.from_dict(d).to_dict() == d
-

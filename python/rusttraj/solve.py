@@ -174,9 +174,7 @@ def structure(problem: Problem, tr: Any) -> tuple[Any, ...]:
     return (model.name, model.nx, model.nu, tr.scheme, tr.nodes, tr.n, tr.m, tr.row_names())
 
 
-def warm_duals(
-    prev: Solution, problem: Problem, tr: Any, solver: str
-) -> tuple[Duals | None, str]:
+def warm_duals(prev: Solution, problem: Problem, tr: Any, solver: str) -> tuple[Duals | None, str]:
     """The multipliers (and, for the SQP, the working set) of `prev` for `solver` on the
     transcription `tr` of `problem`, if its rows are laid out as `prev`'s and `prev` came
     from the same solver; else None and why."""

@@ -103,7 +103,10 @@ def solve_table(
     """The task solved with the native and the CasADi ballbot, alternating, `repeats` times
     each: status, objective, iterations and the median solve time."""
     native = ballbot_task(task)
-    problems = {"native": native, "casadi": native.replace(model=casadi_ballbot(), name=native.name + "/casadi")}
+    problems = {
+        "native": native,
+        "casadi": native.replace(model=casadi_ballbot(), name=native.name + "/casadi"),
+    }
     runs: dict[str, list[Any]] = {k: [] for k in problems}
     for _ in range(repeats):
         for key, prob in problems.items():
