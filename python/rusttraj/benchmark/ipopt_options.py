@@ -17,10 +17,9 @@ from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from ..solve import solve
 from .metrics import passes
 from .presets import paper
-from .sqp_ratios import Case, problem, start
+from .sqp_ratios import Case, solve_case, start
 
 # Objectives closer than this (relative), passing every obstacle on the same side, are
 # the same local minimum.
@@ -70,15 +69,7 @@ def preset_cases(stride: int = 1) -> list[Case]:
 
 
 def _solve(case: Case, solver: str, init: Any, s: OptionSet) -> Any:
-    options = {"max_wall_time": TIME_LIMIT, **s.options}
-    return solve(
-        problem(case),
-        scheme=case.scheme,
-        nodes=case.nodes,
-        solver=solver,
-        init=init,
-        options=options,
-    )
+    return solve_case(case, solver, init, {"max_wall_time": TIME_LIMIT, **s.options})
 
 
 def solve_sets(

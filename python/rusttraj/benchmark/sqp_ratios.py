@@ -79,20 +79,22 @@ def start(case: Case) -> str | Solution:
     return solve(previous, scheme=case.scheme, nodes=case.nodes, init="linear")
 
 
+def solve_case(case: Case, solver: str, init: str | Solution, options: dict[str, Any]) -> Solution:
+    """One solve of `case` with `solver` from `init`."""
+    return solve(
+        problem(case),
+        scheme=case.scheme,
+        nodes=case.nodes,
+        solver=solver,
+        init=init,
+        options=options,
+    )
+
+
 def _solves(
     case: Case, solver: str, init: str | Solution, count: int, options: dict[str, Any]
 ) -> list[Solution]:
-    return [
-        solve(
-            problem(case),
-            scheme=case.scheme,
-            nodes=case.nodes,
-            solver=solver,
-            init=init,
-            options=options,
-        )
-        for _ in range(count)
-    ]
+    return [solve_case(case, solver, init, options) for _ in range(count)]
 
 
 def compare(
