@@ -118,6 +118,34 @@ def test_sqp_structure_mismatch_falls_back_to_primal(one_obstacle_sqp):
         np.testing.assert_array_equal(a, b)
 
 
+def test_structure_key_tells_row_layouts_apart():
+    one = rt.tasks.ballbot("one_obstacle")
+    key = one.transcribe("hermite_simpson", NODES).structure()
+    # Re-made transcriptions (new values, same rows) have equal, hashable keys.
+    assert one.transcribe("hermite_simpson", NODES).structure() == key
+    moved_tr = one.transcribe("hermite_simpson", NODES).with_problem(moved(one, dx=0.05)._core)
+    assert moved_tr is not None and moved_tr.structure() == key
+    assert len({key, moved_tr.structure()}) == 1
+    shifted = one.replace(x_init=np.asarray(one.x_init) + 0.01, t_bounds=(1.0, 9.0))
+    assert shifted.transcribe("hermite_simpson", NODES).structure() == key
+    # Every change of the row layout changes the key, and each agrees with the row names.
+    free_goal = np.array(one.x_goal, dtype=np.float64)
+    free_goal[2] = np.nan
+    others = [
+        one.transcribe("trapezoidal", NODES),
+        one.transcribe("hermite_simpson", NODES + 1),
+        rt.tasks.ballbot("goto").transcribe("hermite_simpson", NODES),
+        rt.tasks.ballbot("two_obstacles").transcribe("hermite_simpson", NODES),
+        one.replace(x_goal=free_goal).transcribe("hermite_simpson", NODES),
+        rt.tasks.quadrotor().transcribe("hermite_simpson", NODES),
+    ]
+    names = one.transcribe("hermite_simpson", NODES).row_names()
+    for tr in others:
+        assert tr.structure() != key
+        assert tr.row_names() != names
+    assert key != "not a key" and len({key, *(tr.structure() for tr in others)}) == 7
+
+
 def test_regrid_across_nodes_and_schemes(one_obstacle):
     src = one_obstacle
     for scheme, nodes in (("hermite_simpson", 80), ("trapezoidal", 30)):

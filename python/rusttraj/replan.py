@@ -160,7 +160,7 @@ class Replanner:
             duals, init_name, note = None, "linear", ""
         else:
             y0 = self._shifted(prev, t_now - self.t_plan, problem, x_now)
-            duals, note = self._duals(prev, problem, tr)
+            duals, note = self._duals(prev, tr)
             init_name = "replan"
         rti = self.mode == "rti" and prev is not None
         sol = solve_transcribed(
@@ -266,10 +266,10 @@ class Replanner:
         xs[0] = x_now
         return np.concatenate([np.hstack([xs, us]).ravel(), [duration / (self.nodes - 1)]])
 
-    def _duals(self, prev: Solution, problem: Problem, tr: Any) -> tuple[Duals | None, str]:
+    def _duals(self, prev: Solution, tr: Any) -> tuple[Duals | None, str]:
         """The previous plan's multipliers (and the SQP's working set), node by node, if
         this NLP's rows are laid out as the previous one's; else None and why."""
-        duals, note = warm_duals(prev, problem, tr, self.solver)
+        duals, note = warm_duals(prev, tr, self.solver)
         if duals is None:
             return None, note
         return duals, "primal-dual (the previous plan's point, shifted, and multipliers)"

@@ -167,24 +167,17 @@ def _within_bounds(tr: Any, y: np.ndarray, objective: float) -> tuple[np.ndarray
     return clipped, float(tr.objective(clipped))
 
 
-def structure(problem: Problem, tr: Any) -> tuple[Any, ...]:
-    """What a multiplier vector is indexed by: the model's name and sizes, the scheme, the
-    number of nodes and variables, and the names of the constraint rows in order."""
-    model = problem.model
-    return (model.name, model.nx, model.nu, tr.scheme, tr.nodes, tr.n, tr.m, tr.row_names())
-
-
-def warm_duals(prev: Solution, problem: Problem, tr: Any, solver: str) -> tuple[Duals | None, str]:
+def warm_duals(prev: Solution, tr: Any, solver: str) -> tuple[Duals | None, str]:
     """The multipliers (and, for the SQP, the working set) of `prev` for `solver` on the
-    transcription `tr` of `problem`, if its rows are laid out as `prev`'s and `prev` came
-    from the same solver; else None and why."""
+    transcription `tr`, if its rows are laid out as `prev`'s (equal structure keys) and
+    `prev` came from the same solver; else None and why."""
     if solver == "ipopt_native":
         return None, "primal only (ipopt_native does not take starting multipliers yet)"
     if prev.solver != solver:
         return None, f"primal only (the multipliers are {prev.solver}'s, not {solver}'s)"
     if prev.multipliers is None or prev.bound_multipliers is None:
         return None, "primal only (the previous solution has no multipliers)"
-    if structure(prev.problem, prev.transcription) != structure(problem, tr):
+    if prev.transcription.structure() != tr.structure():
         return None, "primal only (the constraint rows differ from the previous NLP's)"
     duals = Duals(prev.multipliers, prev.bound_multipliers, prev.working_set)
     arrays = [duals.multipliers, *duals.bound_multipliers]
@@ -218,5 +211,5 @@ def _warm_start(
             ),
         )
     y0 = np.asarray(init.y, dtype=np.float64)
-    duals, note = warm_duals(init, problem, tr, solver)
+    duals, note = warm_duals(init, tr, solver)
     return y0, duals, note

@@ -20,6 +20,7 @@ mod terms;
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<model::Model>()?;
     m.add_class::<nlp::PyTranscription>()?;
+    m.add_class::<nlp::PyNlpStructure>()?;
     m.add_class::<tape::PyTape>()?;
     m.add_class::<facts::PyModelFacts>()?;
     m.add_class::<problem::PyProblem>()?;

@@ -5,7 +5,9 @@ use crate::problem::PyProblem;
 use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadwriteArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use rusttraj_transcription::{Guess, Nlp, Transcription};
+use rusttraj_transcription::{Guess, Nlp, Terminal, Transcription};
+use std::hash::{DefaultHasher, Hash, Hasher};
+use std::sync::Arc;
 
 fn value_error(e: impl ToString) -> PyErr {
     PyValueError::new_err(e.to_string())
@@ -15,6 +17,89 @@ fn value_error(e: impl ToString) -> PyErr {
 #[pyclass(name = "Transcription", module = "rusttraj._core")]
 pub struct PyTranscription {
     pub(crate) inner: Transcription,
+    /// Computed once; shared by the transcriptions re-made from this one.
+    structure: Arc<Structure>,
+}
+
+impl PyTranscription {
+    /// The Python object of `inner`, with its structure key.
+    pub(crate) fn new(inner: Transcription) -> Self {
+        let structure = Arc::new(Structure::of(&inner));
+        Self { inner, structure }
+    }
+}
+
+/// What the rows and variables of a transcription are indexed by: the model (name, state
+/// names, inputs), the scheme and number of nodes, the sizes, the terminal kind and fixed
+/// goal components, the number of obstacles and of path-constraint rows per node. Two transcriptions with
+/// equal structures have the same row names in the same order, so a multiplier vector or
+/// working set of one fits the other.
+#[derive(Debug, PartialEq, Eq, Hash)]
+struct Structure {
+    model: String,
+    states: Vec<String>,
+    nu: usize,
+    scheme: &'static str,
+    nodes: usize,
+    n: usize,
+    m: usize,
+    terminal_bounds: bool,
+    fixed_goal: Vec<usize>,
+    obstacles: usize,
+    path_rows: usize,
+}
+
+impl Structure {
+    fn of(tr: &Transcription) -> Self {
+        let problem = tr.problem();
+        let model = &problem.model;
+        Self {
+            model: model.name().to_string(),
+            states: model.state_names().iter().map(|s| s.to_string()).collect(),
+            nu: model.nu(),
+            scheme: tr.scheme().name(),
+            nodes: tr.nodes(),
+            n: tr.n(),
+            m: tr.m(),
+            terminal_bounds: problem.terminal == Terminal::Bounds,
+            fixed_goal: problem.fixed_goal(),
+            obstacles: problem.obstacles.len(),
+            path_rows: problem.terms.path_rows(),
+        }
+    }
+}
+
+/// The structure key of a transcription (`Transcription.structure()`): equal keys mean
+/// the same constraint rows and variables in the same order. Hashable; computed once per
+/// transcription and shared with those re-made by `with_problem`.
+#[pyclass(name = "NlpStructure", module = "rusttraj._core", frozen)]
+pub struct PyNlpStructure {
+    inner: Arc<Structure>,
+}
+
+#[pymethods]
+impl PyNlpStructure {
+    fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
+        other.downcast::<Self>().is_ok_and(|o| {
+            let o = &o.get().inner;
+            Arc::ptr_eq(&self.inner, o) || *self.inner == **o
+        })
+    }
+
+    fn __hash__(&self) -> u64 {
+        let mut h = DefaultHasher::new();
+        self.inner.hash(&mut h);
+        h.finish()
+    }
+
+    fn __repr__(&self) -> String {
+        let s = &self.inner;
+        format!(
+            "NlpStructure(model={:?}, scheme={:?}, nodes={}, n={}, m={}, obstacles={}, \
+             path_rows={}, fixed_goal={:?})",
+            s.model, s.scheme, s.nodes, s.n, s.m, s.obstacles, s.path_rows, s.fixed_goal
+        )
+    }
 }
 
 fn check_len(name: &str, got: usize, want: usize) -> PyResult<()> {
@@ -47,7 +132,18 @@ impl PyTranscription {
             .inner
             .with_problem(problem.inner.clone())
             .map_err(value_error)?;
-        Ok(inner.map(|inner| PyTranscription { inner }))
+        Ok(inner.map(|inner| PyTranscription {
+            inner,
+            structure: Arc::clone(&self.structure),
+        }))
+    }
+
+    /// The structure key: equal for transcriptions whose constraint rows and variables
+    /// are laid out alike (see `NlpStructure`).
+    fn structure(&self) -> PyNlpStructure {
+        PyNlpStructure {
+            inner: Arc::clone(&self.structure),
+        }
     }
 
     /// Number of variables.

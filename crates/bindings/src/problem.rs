@@ -119,9 +119,9 @@ impl PyProblem {
     /// The NLP of this problem under `scheme` on `nodes` nodes.
     fn transcribe(&self, scheme: &str, nodes: usize) -> PyResult<PyTranscription> {
         let scheme = Scheme::parse(scheme).map_err(value_error)?;
-        Ok(PyTranscription {
-            inner: Transcription::new(self.inner.clone(), scheme, nodes).map_err(value_error)?,
-        })
+        Ok(PyTranscription::new(
+            Transcription::new(self.inner.clone(), scheme, nodes).map_err(value_error)?,
+        ))
     }
 
     /// Fixed initial state.

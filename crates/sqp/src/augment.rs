@@ -19,13 +19,23 @@ pub(crate) struct WorkingSet {
     row_ptr: Vec<usize>,
     cols: Vec<usize>,
     a_pos: Vec<usize>,
-    /// Pairs of row `r`: `pair_ptr[r]..pair_ptr[r + 1]` into `pairs`, each
-    /// `(position in P, entry, entry)` of the upper triangle of `a_r a_r'`.
+    /// Positions in `P` of the pairs of row `r`, `pair_ptr[r]..pair_ptr[r + 1]` into
+    /// `pair_pos`: the entry pairs `(i, j)`, `i <= j`, of the row in the order
+    /// [`pairs_of`] gives them (the upper triangle of `a_r a_r'`).
     pair_ptr: Vec<usize>,
-    pairs: Vec<(usize, usize, usize)>,
+    pair_pos: Vec<usize>,
     active: Vec<bool>,
     /// `1 / |a_r|^2` (0 for empty rows), from the last [`WorkingSet::gram`].
     weights: Vec<f64>,
+    /// The values of `A` in row order (scratch of [`WorkingSet::gram`]).
+    row_vals: Vec<f64>,
+}
+
+/// The entry pairs `(i, j)`, `i <= j`, of the entries `entries` of one row, in the order
+/// of `pair_pos`.
+fn pairs_of(entries: std::ops::Range<usize>) -> impl Iterator<Item = (usize, usize)> {
+    let end = entries.end;
+    entries.flat_map(move |i| (i..end).map(move |j| (i, j)))
 }
 
 impl WorkingSet {
@@ -52,44 +62,44 @@ impl WorkingSet {
             }
         }
         let mut pair_ptr = vec![0; n_rows + 1];
-        let mut pairs = Vec::new();
         for r in 0..n_rows {
-            for i in row_ptr[r]..row_ptr[r + 1] {
-                for j in i..row_ptr[r + 1] {
-                    pairs.push((usize::MAX, i, j));
-                }
-            }
-            pair_ptr[r + 1] = pairs.len();
+            let len = row_ptr[r + 1] - row_ptr[r];
+            pair_ptr[r + 1] = pair_ptr[r] + len * (len + 1) / 2;
         }
         Self {
             n_eq,
             row_ptr,
             cols,
             a_pos,
+            pair_pos: vec![usize::MAX; pair_ptr[n_rows]],
             pair_ptr,
-            pairs,
             active: vec![false; n_rows],
             weights: vec![0.0; n_rows],
+            row_vals: vec![0.0; nnz],
         }
     }
 
-    /// Upper-triangle coordinates `(col, row)` of all outer products (with repeats).
+    /// Upper-triangle coordinates `(col, row)` of all outer products (with repeats), in
+    /// the order of `pair_pos`.
     pub(crate) fn coordinates(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
-        self.pairs.iter().map(|&(_, i, j)| {
-            let (a, b) = (self.cols[i], self.cols[j]);
-            (a.max(b), a.min(b))
-        })
+        (0..self.active.len())
+            .flat_map(|r| pairs_of(self.row_ptr[r]..self.row_ptr[r + 1]))
+            .map(|(i, j)| {
+                let (a, b) = (self.cols[i], self.cols[j]);
+                (a.max(b), a.min(b))
+            })
     }
 
     /// Finds each pair's position in the upper-triangular pattern `(colptr, rowval)`,
     /// which must contain [`WorkingSet::coordinates`].
     pub(crate) fn resolve(&mut self, colptr: &[usize], rowval: &[usize]) {
-        for pair in &mut self.pairs {
-            let (a, b) = (self.cols[pair.1], self.cols[pair.2]);
-            let (col, row) = (a.max(b), a.min(b));
-            let column = &rowval[colptr[col]..colptr[col + 1]];
-            pair.0 = colptr[col] + column.partition_point(|&r| r < row);
-        }
+        self.pair_pos = self
+            .coordinates()
+            .map(|(col, row)| {
+                let column = &rowval[colptr[col]..colptr[col + 1]];
+                colptr[col] + column.partition_point(|&r| r < row)
+            })
+            .collect();
     }
 
     /// Sets the working set to the rows `rows` (equality rows always).
@@ -107,18 +117,26 @@ impl WorkingSet {
     /// it is zero.
     pub(crate) fn gram(&mut self, a: &[f64], out: &mut [f64]) -> bool {
         out.fill(0.0);
+        for (v, &k) in self.row_vals.iter_mut().zip(&self.a_pos) {
+            *v = a[k];
+        }
         let mut any = false;
         for r in 0..self.active.len() {
-            let norm2: f64 = (self.row_ptr[r]..self.row_ptr[r + 1])
-                .map(|e| a[self.a_pos[e]].powi(2))
-                .sum();
+            let vals = &self.row_vals[self.row_ptr[r]..self.row_ptr[r + 1]];
+            let norm2: f64 = vals.iter().map(|v| v * v).sum();
             self.weights[r] = if norm2 > 0.0 { 1.0 / norm2 } else { 0.0 };
             if !self.active[r] || norm2 == 0.0 {
                 continue;
             }
             any = true;
-            for &(pos, i, j) in &self.pairs[self.pair_ptr[r]..self.pair_ptr[r + 1]] {
-                out[pos] += self.weights[r] * a[self.a_pos[i]] * a[self.a_pos[j]];
+            let w = self.weights[r];
+            let mut pos = &self.pair_pos[self.pair_ptr[r]..self.pair_ptr[r + 1]];
+            for (i, &vi) in vals.iter().enumerate() {
+                let (row_i, rest) = pos.split_at(vals.len() - i);
+                for (&vj, &p) in vals[i..].iter().zip(row_i) {
+                    out[p] += w * vi * vj;
+                }
+                pos = rest;
             }
         }
         any
@@ -154,6 +172,78 @@ impl WorkingSet {
             if r >= self.n_eq {
                 z[r] = z[r].max(0.0);
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic pseudo-random sequence in [-1, 1).
+    fn lcg(state: &mut u64) -> f64 {
+        *state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (*state >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+
+    #[test]
+    fn gram_is_the_weighted_outer_product_sum_of_the_working_rows() {
+        let (m, n, n_eq) = (9, 7, 3);
+        let mut state = 7;
+        let mut dense = vec![vec![0.0; n]; m];
+        for row in dense.iter_mut() {
+            for v in row.iter_mut() {
+                if lcg(&mut state) > 0.2 {
+                    *v = lcg(&mut state);
+                }
+            }
+        }
+        dense[5] = vec![0.0; n]; // an empty row has no weight
+        let (mut colptr, mut rowval, mut nzval) = (vec![0], Vec::new(), Vec::new());
+        for c in 0..n {
+            for (r, row) in dense.iter().enumerate() {
+                if row[c] != 0.0 {
+                    rowval.push(r);
+                    nzval.push(row[c]);
+                }
+            }
+            colptr.push(rowval.len());
+        }
+        let a = CscMatrix::new(m, n, colptr, rowval, nzval.clone());
+        let mut ws = WorkingSet::new(&a, n_eq);
+        // The pattern of P: the outer products' coordinates, sorted by column then row.
+        let mut coords: Vec<(usize, usize)> = ws.coordinates().collect();
+        coords.extend((0..n).map(|i| (i, i)));
+        coords.sort_unstable();
+        coords.dedup();
+        let mut p_colptr = vec![0; n + 1];
+        for &(c, _) in &coords {
+            p_colptr[c + 1] += 1;
+        }
+        for c in 0..n {
+            p_colptr[c + 1] += p_colptr[c];
+        }
+        let p_rowval: Vec<usize> = coords.iter().map(|&(_, r)| r).collect();
+        ws.resolve(&p_colptr, &p_rowval);
+        let rows: Vec<bool> = (0..m).map(|r| r % 2 == 0).collect();
+        ws.set(&rows);
+        let mut out = vec![f64::NAN; coords.len()];
+        assert!(ws.gram(&nzval, &mut out));
+        for (k, &(c, r)) in coords.iter().enumerate() {
+            let expected: f64 = (0..m)
+                .filter(|&i| (i < n_eq || rows[i]) && dense[i].iter().any(|&v| v != 0.0))
+                .map(|i| {
+                    let norm2: f64 = dense[i].iter().map(|v| v * v).sum();
+                    dense[i][r] * dense[i][c] / norm2
+                })
+                .sum();
+            assert!(
+                (out[k] - expected).abs() <= 1e-14,
+                "({r}, {c}): {} vs {expected}",
+                out[k]
+            );
         }
     }
 }

@@ -100,16 +100,30 @@ impl Regularization {
 }
 
 /// Positive-definiteness test of a matrix with the fixed pattern of `P` by an `LDL'`
-/// factorisation (QDLDL, AMD ordering computed once) without regularisation.
+/// factorisation (QDLDL, AMD ordering computed once) without regularisation. A matrix
+/// with a diagonal entry that is not positive is rejected without factorising
+/// (`e_i' P e_i <= 0`): the unconvexified trajectory Hessian has such entries (`dT`,
+/// states without a cost weight), so the first trial of every iteration costs `O(n)`.
 pub(crate) struct InertiaTest {
     factor: QDLDLFactorisation<f64>,
     all: Vec<usize>,
+    /// Position of each diagonal entry in the values.
+    diag: Vec<usize>,
     n: usize,
 }
 
 impl InertiaTest {
-    /// Symbolic analysis of the upper-triangular pattern (every column must be nonempty).
+    /// Symbolic analysis of the upper-triangular pattern, which must hold the diagonal.
     pub(crate) fn new(p: &CscMatrix<f64>) -> Result<Self, SqpError> {
+        let diag = (0..p.n)
+            .map(|c| {
+                (p.colptr[c]..p.colptr[c + 1])
+                    .find(|&k| p.rowval[k] == c)
+                    .ok_or_else(|| {
+                        SqpError::InvalidProblem(format!("Hessian pattern: no diagonal entry {c}"))
+                    })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
         let opts = QDLDLSettings {
             logical: true,
             regularize_enable: false,
@@ -120,12 +134,16 @@ impl InertiaTest {
         Ok(Self {
             factor,
             all: (0..p.nzval.len()).collect(),
+            diag,
             n: p.n,
         })
     }
 
     /// Whether the matrix with values `values` (pattern order) is positive definite.
     pub(crate) fn is_definite(&mut self, values: &[f64]) -> bool {
+        if !self.diag.iter().all(|&k| values[k] > 0.0) {
+            return false;
+        }
         self.factor.update_values(&self.all, values);
         self.factor.refactor().is_ok() && self.factor.positive_inertia() == self.n
     }
@@ -153,5 +171,78 @@ pub(crate) fn gershgorin_shift(
     }
     for (&k, &sum) in diag.iter().zip(row_sums.iter()) {
         values[k] += (sum - values[k]).max(0.0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Whether the dense symmetric `a` is positive definite (Cholesky).
+    fn cholesky_succeeds(mut a: Vec<Vec<f64>>) -> bool {
+        let n = a.len();
+        for j in 0..n {
+            let d = a[j][j] - (0..j).map(|k| a[j][k] * a[j][k]).sum::<f64>();
+            if d <= 0.0 {
+                return false;
+            }
+            a[j][j] = d.sqrt();
+            for i in j + 1..n {
+                a[i][j] = (a[i][j] - (0..j).map(|k| a[i][k] * a[j][k]).sum::<f64>()) / a[j][j];
+            }
+        }
+        true
+    }
+
+    #[test]
+    fn inertia_test_agrees_with_cholesky_and_rejects_nonpositive_diagonals() {
+        // Tridiagonal with a corner entry: tridiagonal-plus pattern, upper triangle.
+        let n = 6;
+        let mut colptr = vec![0];
+        let mut rowval = Vec::new();
+        for c in 0..n {
+            if c == n - 1 {
+                rowval.push(0);
+            }
+            if c > 0 {
+                rowval.push(c - 1);
+            }
+            rowval.push(c);
+            colptr.push(rowval.len());
+        }
+        let nnz = rowval.len();
+        let p = CscMatrix::new(n, n, colptr.clone(), rowval.clone(), vec![0.0; nnz]);
+        let mut test = InertiaTest::new(&p).unwrap();
+        // (diagonal, off-diagonal, corner, definite): smallest eigenvalues 0.198, -0.574,
+        // 0.0090 and -0.081 for the first four.
+        let cases: [(f64, f64, f64, bool); 6] = [
+            (2.0, -1.0, 0.5, true),
+            (1.0, -0.9, 0.6, false),
+            (1.0, 0.55, 0.0, true),
+            (1.0, 0.6, 0.0, false),
+            (0.0, 0.1, 0.0, false), // zero diagonal: rejected before factorising
+            (-1.0, 0.0, 0.0, false),
+        ];
+        for (diag, off, corner, definite) in cases {
+            let mut dense = vec![vec![0.0; n]; n];
+            let mut values = vec![0.0; nnz];
+            for c in 0..n {
+                for k in colptr[c]..colptr[c + 1] {
+                    let r = rowval[k];
+                    values[k] = if r == c {
+                        diag
+                    } else if r + 1 == c {
+                        off
+                    } else {
+                        corner
+                    };
+                    dense[r][c] = values[k];
+                    dense[c][r] = values[k];
+                }
+            }
+            let case = format!("diagonal {diag}, off-diagonal {off}, corner {corner}");
+            assert_eq!(cholesky_succeeds(dense), definite, "{case}");
+            assert_eq!(test.is_definite(&values), definite, "{case}");
+        }
     }
 }
