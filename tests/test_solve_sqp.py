@@ -190,6 +190,26 @@ def test_warm_started_qps_reach_the_same_minimum_as_clarabel_alone():
     assert warm.stats["qp_iterations"] < cold.stats["qp_iterations"] / 3
 
 
+def test_schur_updates_follow_the_iterates_of_refactorisations():
+    """Working-set corrections through the Schur complement of the first factorisation solve
+    the same KKT systems as refactorisations, so the solve takes the same path up to
+    round-off: the same minimum, with fewer factorisations."""
+    prob = rt.tasks.ballbot("one_obstacle")
+    kw = dict(scheme="trapezoidal", nodes=40, solver="sqp", init="zero")
+    schur = rt.solve(prob, **kw)
+    refactor = rt.solve(prob, **kw, options={"qp_schur_max_rows": 0})
+    assert schur.success and refactor.success
+    assert refactor.stats["qp_schur_updates"] == 0
+    assert schur.stats["qp_schur_updates"] > 0
+    assert schur.stats["qp_factorizations"] < refactor.stats["qp_factorizations"]
+    assert schur.objective == pytest.approx(refactor.objective, rel=1e-9)
+    assert kkt_residual(schur) <= 1e-5
+    # Round-off may flip a borderline active-set decision; the counts stay close.
+    assert abs(schur.iterations - refactor.iterations) <= max(2, refactor.iterations // 5)
+    with pytest.raises(ValueError, match="qp_schur_max_rows"):
+        rt.solve(prob, **kw, options={"qp_schur_max_rows": -1})
+
+
 def test_sqp_wall_time_limit_is_a_status():
     # The limit is far below one iteration's cost on any machine: the quadrotor from the
     # zero guess now converges in well under a second, so a limit of a few tenths of a

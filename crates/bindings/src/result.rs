@@ -90,6 +90,9 @@ pub struct PySqpResult {
     qp_solves: usize,
     qp_warm_solves: usize,
     qp_factorizations: usize,
+    qp_back_solves: usize,
+    qp_schur_updates: usize,
+    time_qp_active_set: f64,
     primal_infeasibility: f64,
     dual_infeasibility: f64,
     complementarity: f64,
@@ -120,6 +123,9 @@ impl PySqpResult {
             qp_solves: stats.qp_solves,
             qp_warm_solves: stats.qp_warm_solves,
             qp_factorizations: stats.qp_factorizations,
+            qp_back_solves: stats.qp_back_solves,
+            qp_schur_updates: stats.qp_schur_updates,
+            time_qp_active_set: stats.qp_active_set_time.as_secs_f64(),
             primal_infeasibility: result.kkt.primal_infeasibility,
             dual_infeasibility: result.kkt.dual_infeasibility,
             complementarity: result.kkt.complementarity,
@@ -169,6 +175,26 @@ impl PySqpResult {
     #[getter]
     fn qp_factorizations(&self) -> usize {
         self.qp_factorizations
+    }
+
+    /// Back-solves with those factorisations (refinement steps and Schur-complement
+    /// columns).
+    #[getter]
+    fn qp_back_solves(&self) -> usize {
+        self.qp_back_solves
+    }
+
+    /// Working-set corrections solved through a Schur complement instead of a new
+    /// factorisation.
+    #[getter]
+    fn qp_schur_updates(&self) -> usize {
+        self.qp_schur_updates
+    }
+
+    /// Seconds of the QP time spent in the active-set solves (failed attempts included).
+    #[getter]
+    fn time_qp_active_set(&self) -> f64 {
+        self.time_qp_active_set
     }
 
     /// Scaled primal infeasibility at the final point.

@@ -36,6 +36,7 @@
 //! changes the right-hand side only. Its optimality conditions add `|z_r| <= nu` on the
 //! active rows and the sign of the violation on the relaxed ones.
 
+use crate::schur::{Base, RowIndex, SchurComplement};
 use clarabel::algebra::CscMatrix;
 use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettings};
 use std::collections::hash_map::DefaultHasher;
@@ -135,10 +136,20 @@ pub(crate) struct ActiveSetQp {
     /// All positions of `kkt.nzval`, for QDLDL's value update.
     all: Vec<usize>,
     factor: Option<QDLDLFactorisation<f64>>,
-    /// Whether `factor` holds the current `P`, `A` and `working`.
+    /// Whether `factor` holds the current `P`, `A` and `base`.
     fresh: bool,
     /// The working set of the factorisation.
+    base: Vec<bool>,
+    /// The current working set: `base` changed by the borders of `schur`.
     working: Vec<bool>,
+    /// Rows of `A`, for the border columns.
+    rows: RowIndex,
+    /// The border of `factor` for `working`.
+    schur: SchurComplement,
+    /// Rows by which `working` may differ from `base` before a refactorisation.
+    max_border_rows: usize,
+    /// Back-solves that cost as much as one factorisation, from the factor's sparsity.
+    solves_per_factorization: f64,
     /// The predicted active set for the next solve, if any.
     predicted: Option<Vec<bool>>,
     /// The predicted row states for the next elastic solve, if any.
@@ -148,22 +159,25 @@ pub(crate) struct ActiveSetQp {
     residual: Vec<f64>,
     /// Factorisations performed.
     pub factorizations: usize,
+    /// Working-set changes handled by the Schur complement instead of a factorisation.
+    pub schur_updates: usize,
     /// QPs solved.
     pub solves: usize,
 }
 
 impl ActiveSetQp {
     /// The KKT pattern for `P` (upper triangle, with its diagonal) and `A` with `n_eq`
-    /// leading equality rows.
-    pub(crate) fn new(p: &CscMatrix<f64>, a: &CscMatrix<f64>, n_eq: usize) -> Self {
+    /// leading equality rows. A working set that differs from the factorised one in at
+    /// most `max_border_rows` rows is solved through the Schur complement (0: every change
+    /// refactorises).
+    pub(crate) fn new(
+        p: &CscMatrix<f64>,
+        a: &CscMatrix<f64>,
+        n_eq: usize,
+        max_border_rows: usize,
+    ) -> Self {
         let (n, n_rows) = (a.n, a.m);
-        // Rows of A as lists of (column, position in A.nzval), columns ascending.
-        let mut by_row: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n_rows];
-        for col in 0..n {
-            for k in a.colptr[col]..a.colptr[col + 1] {
-                by_row[a.rowval[k]].push((col, k));
-            }
-        }
+        let rows = RowIndex::new(a);
         let dim = n + n_rows;
         let mut colptr = Vec::with_capacity(dim + 1);
         let mut rowval = Vec::with_capacity(p.rowval.len() + a.rowval.len() + n_rows);
@@ -180,12 +194,12 @@ impl ActiveSetQp {
         }
         let mut a_map = vec![0; a.rowval.len()];
         let mut row_diag = vec![0; n_rows];
-        for (r, entries) in by_row.iter().enumerate() {
-            for &(col, k) in entries {
+        for (r, diag) in row_diag.iter_mut().enumerate() {
+            for &(col, k) in rows.row(r) {
                 a_map[k] = rowval.len();
                 rowval.push(col);
             }
-            row_diag[r] = rowval.len();
+            *diag = rowval.len();
             rowval.push(n + r);
             colptr.push(rowval.len());
         }
@@ -202,15 +216,34 @@ impl ActiveSetQp {
             all: (0..nnz).collect(),
             factor: None,
             fresh: false,
+            base: vec![false; n_rows],
             working: vec![false; n_rows],
+            rows,
+            schur: SchurComplement::default(),
+            max_border_rows,
+            solves_per_factorization: 0.0,
             predicted: None,
             predicted_elastic: None,
             rhs: vec![0.0; dim],
             x: vec![0.0; dim],
             residual: vec![0.0; dim],
             factorizations: 0,
+            schur_updates: 0,
             solves: 0,
         }
+    }
+
+    /// Back-solves with a factorised KKT matrix (refinement steps and border columns).
+    pub(crate) fn back_solves(&self) -> usize {
+        self.schur.back_solves
+    }
+
+    /// Zeroes the counters.
+    pub(crate) fn reset_counts(&mut self) {
+        self.factorizations = 0;
+        self.schur_updates = 0;
+        self.solves = 0;
+        self.schur.back_solves = 0;
     }
 
     /// `P` or `A` changed: the factorisation must be redone.
@@ -315,7 +348,7 @@ impl ActiveSetQp {
             }
             if !self.fresh || self.working != active {
                 self.working.copy_from_slice(&active);
-                if !self.factorize(data) {
+                if !self.prepare(data) {
                     break;
                 }
             }
@@ -356,7 +389,7 @@ impl ActiveSetQp {
             }
             if !self.fresh || self.working != active {
                 self.working.copy_from_slice(&active);
-                if !self.factorize(data) {
+                if !self.prepare(data) {
                     break;
                 }
             }
@@ -375,8 +408,43 @@ impl ActiveSetQp {
         solved
     }
 
+    /// Makes the working set solvable: through the Schur complement of the factorised one
+    /// if it holds the current `P` and `A`, the border stays within `max_border_rows` rows
+    /// and its new columns cost fewer back-solves than a factorisation; else (or if the
+    /// Schur complement is singular) by a factorisation.
+    fn prepare(&mut self, data: &QpData<'_>) -> bool {
+        if self.fresh && self.max_border_rows > 0 {
+            if let Some(factor) = self.factor.as_mut() {
+                let changed = self
+                    .base
+                    .iter()
+                    .zip(&self.working)
+                    .filter(|(b, w)| b != w)
+                    .count();
+                let new_columns = self.schur.new_columns(&self.base, &self.working);
+                if changed <= self.max_border_rows
+                    && (new_columns as f64) < self.solves_per_factorization
+                {
+                    let mut base = Base {
+                        factor,
+                        working: &self.base,
+                        a: data.a,
+                        rows: &self.rows,
+                    };
+                    if self.schur.update(&mut base, &self.working) {
+                        self.schur_updates += 1;
+                        return true;
+                    }
+                }
+            }
+        }
+        self.factorize(data)
+    }
+
     /// Writes the KKT values for the current working set and factorises.
     fn factorize(&mut self, data: &QpData<'_>) -> bool {
+        self.schur.clear();
+        self.base.copy_from_slice(&self.working);
         let values = &mut self.kkt.nzval;
         for (k, &v) in data.p.nzval.iter().enumerate() {
             values[self.p_map[k]] = if self.p_diag[k] { v + STATIC_REG } else { v };
@@ -415,8 +483,14 @@ impl ActiveSetQp {
                 .factor
                 .as_ref()
                 .is_some_and(|f| f.D.iter().all(|v| v.is_finite()));
-        if !self.fresh {
-            self.factor = None;
+        match self.factor.as_ref() {
+            Some(factor) if self.fresh => {
+                self.solves_per_factorization = crate::schur::solves_per_factorization(factor);
+            }
+            _ => {
+                self.factor = None;
+                self.fresh = false;
+            }
         }
         self.fresh
     }
@@ -426,8 +500,24 @@ impl ActiveSetQp {
     /// penalty of an elastic QP, whose relaxed rows add `+-nu a_r` to the linear cost.
     /// False if it does not converge.
     fn solve_kkt(&mut self, data: &QpData<'_>, relaxed: Option<(&[RowState], f64)>) -> bool {
+        if self.refine(data, relaxed) {
+            return true;
+        }
+        // A bordered solve that does not converge is retried on a factorisation.
+        self.schur.len() > 0 && self.factorize(data) && self.refine(data, relaxed)
+    }
+
+    /// The iterative refinement of [`ActiveSetQp::solve_kkt`] on the current factorisation
+    /// and border.
+    fn refine(&mut self, data: &QpData<'_>, relaxed: Option<(&[RowState], f64)>) -> bool {
         let Some(factor) = self.factor.as_mut() else {
             return false;
+        };
+        let mut base = Base {
+            factor,
+            working: &self.base,
+            a: data.a,
+            rows: &self.rows,
         };
         let n = self.n;
         for (t, &q) in self.rhs[..n].iter_mut().zip(data.q) {
@@ -448,7 +538,7 @@ impl ActiveSetQp {
         self.residual.copy_from_slice(&self.rhs);
         let mut norm = f64::INFINITY;
         for _ in 0..MAX_REFINEMENT {
-            factor.solve(&mut self.residual);
+            self.schur.solve(&mut base, &mut self.residual);
             for (x, &dx) in self.x.iter_mut().zip(&self.residual) {
                 *x += dx;
             }
@@ -719,44 +809,69 @@ mod tests {
         (sol.x.clone(), sol.z.clone(), sol.s.clone())
     }
 
-    fn solve_from(
+    /// A solution `(d, z, s)`.
+    type Primal = (Vec<f64>, Vec<f64>, Vec<f64>);
+
+    fn solve_from(qp: &RandomQp, prediction: &[bool], max_changes: usize) -> Option<Primal> {
+        solve_counted(qp, prediction, max_changes, 40).0
+    }
+
+    /// [`solve_from`] with `max_border_rows`, and the solver's factorisation and
+    /// Schur-update counts.
+    fn solve_counted(
         qp: &RandomQp,
         prediction: &[bool],
         max_changes: usize,
-    ) -> Option<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+        max_border_rows: usize,
+    ) -> (Option<Primal>, usize, usize) {
         let (n, rows) = (qp.a.n, qp.a.m);
-        let mut active_set = ActiveSetQp::new(&qp.p, &qp.a, qp.n_eq);
+        let mut active_set = ActiveSetQp::new(&qp.p, &qp.a, qp.n_eq, max_border_rows);
         active_set.predicted = Some(prediction.to_vec());
         let (mut d, mut z, mut s) = (vec![0.0; n], vec![0.0; rows], vec![0.0; rows]);
-        let data = QpData {
-            p: &qp.p,
-            a: &qp.a,
-            q: &qp.q,
-            b: &qp.b,
-        };
+        let data = data_of(qp);
         let mut out = QpSolution {
             d: &mut d,
             z: &mut z,
             s: &mut s,
         };
-        active_set
-            .solve(&data, &mut out, max_changes, 1e-9)
-            .then_some((d, z, s))
+        let solved = active_set.solve(&data, &mut out, max_changes, 1e-9);
+        (
+            solved.then_some((d, z, s)),
+            active_set.factorizations,
+            active_set.schur_updates,
+        )
+    }
+
+    fn data_of(qp: &RandomQp) -> QpData<'_> {
+        QpData {
+            p: &qp.p,
+            a: &qp.a,
+            q: &qp.q,
+            b: &qp.b,
+        }
+    }
+
+    /// The QP's cost gradient `Pd + q`.
+    fn gradient(qp: &RandomQp, d: &[f64]) -> Vec<f64> {
+        let mut grad = qp.q.clone();
+        for col in 0..qp.p.n {
+            for k in qp.p.colptr[col]..qp.p.colptr[col + 1] {
+                let (row, v) = (qp.p.rowval[k], qp.p.nzval[k]);
+                grad[row] += v * d[col];
+                if row != col {
+                    grad[col] += v * d[row];
+                }
+            }
+        }
+        grad
     }
 
     /// The largest violation of the QP's KKT conditions by `(d, z, s)`: stationarity
     /// `Pd + q + A'z = 0`, `Ad + s = b`, cone membership and complementarity.
     fn kkt_violation(qp: &RandomQp, d: &[f64], z: &[f64], s: &[f64]) -> f64 {
-        let mut stat = qp.q.clone();
+        let mut stat = gradient(qp, d);
         let mut prim: Vec<f64> = s.iter().zip(&qp.b).map(|(s, b)| s - b).collect();
         for col in 0..qp.p.n {
-            for k in qp.p.colptr[col]..qp.p.colptr[col + 1] {
-                let (row, v) = (qp.p.rowval[k], qp.p.nzval[k]);
-                stat[row] += v * d[col];
-                if row != col {
-                    stat[col] += v * d[row];
-                }
-            }
             for k in qp.a.colptr[col]..qp.a.colptr[col + 1] {
                 let (row, v) = (qp.a.rowval[k], qp.a.nzval[k]);
                 stat[col] += v * z[row];
@@ -891,7 +1006,7 @@ mod tests {
                 relaxations[row].1 = pair;
             }
         }
-        let mut active_set = ActiveSetQp::new(&qp.p, &qp.a, qp.n_eq);
+        let mut active_set = ActiveSetQp::new(&qp.p, &qp.a, qp.n_eq, 40);
         active_set.predict_elastic(&sol.z[..rows], &sol.s[..rows], relaxations.into_iter());
         let states = active_set.predicted_elastic.take().unwrap();
         (sol.x[..n].to_vec(), states)
@@ -917,31 +1032,39 @@ mod tests {
         qp
     }
 
+    /// An elastic solution `(d, z)`.
+    type Elastic = (Vec<f64>, Vec<f64>);
+
     fn solve_elastic_from(
         qp: &RandomQp,
         nu: f64,
         states: &[RowState],
         max_changes: usize,
-    ) -> Option<(Vec<f64>, Vec<f64>)> {
+    ) -> Option<Elastic> {
+        solve_elastic_counted(qp, nu, states, max_changes, 40).0
+    }
+
+    /// [`solve_elastic_from`] with `max_border_rows`, and the solver's Schur-update count.
+    fn solve_elastic_counted(
+        qp: &RandomQp,
+        nu: f64,
+        states: &[RowState],
+        max_changes: usize,
+        max_border_rows: usize,
+    ) -> (Option<Elastic>, usize) {
         let (n, rows) = (qp.a.n, qp.a.m);
-        let mut active_set = ActiveSetQp::new(&qp.p, &qp.a, qp.n_eq);
+        let mut active_set = ActiveSetQp::new(&qp.p, &qp.a, qp.n_eq, max_border_rows);
         active_set.predicted_elastic = Some(states.to_vec());
         let (mut d, mut z, mut s) = (vec![0.0; n], vec![0.0; rows], vec![0.0; rows]);
-        let data = QpData {
-            p: &qp.p,
-            a: &qp.a,
-            q: &qp.q,
-            b: &qp.b,
-        };
+        let data = data_of(qp);
         let mut out = QpSolution {
             d: &mut d,
             z: &mut z,
             s: &mut s,
         };
         let soft: Vec<bool> = (0..rows).map(|r| relaxable(qp, r)).collect();
-        active_set
-            .solve_elastic(&data, (nu, &soft), &mut out, max_changes, 1e-10)
-            .then_some((d, z))
+        let solved = active_set.solve_elastic(&data, (nu, &soft), &mut out, max_changes, 1e-10);
+        (solved.then_some((d, z)), active_set.schur_updates)
     }
 
     /// The largest violation of the optimality conditions of
@@ -951,16 +1074,9 @@ mod tests {
     /// `v <= 0` on hard rows), `z = +-nu` where a relaxable row is violated and `z = 0`
     /// where an inequality holds strictly.
     fn l1_violation(qp: &RandomQp, nu: f64, d: &[f64], z: &[f64]) -> f64 {
-        let mut stat = qp.q.clone();
+        let mut stat = gradient(qp, d);
         let mut v: Vec<f64> = qp.b.iter().map(|b| -b).collect();
         for col in 0..qp.p.n {
-            for k in qp.p.colptr[col]..qp.p.colptr[col + 1] {
-                let (row, p) = (qp.p.rowval[k], qp.p.nzval[k]);
-                stat[row] += p * d[col];
-                if row != col {
-                    stat[col] += p * d[row];
-                }
-            }
             for k in qp.a.colptr[col]..qp.a.colptr[col + 1] {
                 let (row, a) = (qp.a.rowval[k], qp.a.nzval[k]);
                 stat[col] += a * z[row];
@@ -1043,5 +1159,175 @@ mod tests {
             repaired >= 5,
             "corrections repaired only {repaired} of 20 predictions"
         );
+    }
+
+    /// The solution `(d, z)` of the KKT system of `working` on `active_set`, reached from
+    /// its current factorisation (a Schur update if it allows one).
+    fn kkt_solution(
+        active_set: &mut ActiveSetQp,
+        data: &QpData<'_>,
+        working: &[bool],
+    ) -> Option<Vec<f64>> {
+        active_set.working.copy_from_slice(working);
+        (active_set.prepare(data) && active_set.solve_kkt(data, None)).then(|| active_set.x.clone())
+    }
+
+    /// The largest residual of the equality-constrained QP of `working` at `x = (d, z)`:
+    /// `Pd + q + A_W' z_W = 0`, `a_r d = b_r` on `W`, `z_r = 0` outside.
+    fn working_set_violation(qp: &RandomQp, working: &[bool], x: &[f64]) -> f64 {
+        let n = qp.a.n;
+        let (d, z) = x.split_at(n);
+        let mut stat = gradient(qp, d);
+        let mut rows: Vec<f64> = qp.b.iter().map(|b| -b).collect();
+        for col in 0..n {
+            for k in qp.a.colptr[col]..qp.a.colptr[col + 1] {
+                let (row, v) = (qp.a.rowval[k], qp.a.nzval[k]);
+                if working[row] {
+                    stat[col] += v * z[row];
+                    rows[row] += v * d[col];
+                }
+            }
+        }
+        let mut worst = stat.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        for (r, &w) in working.iter().enumerate() {
+            worst = worst.max(if w { rows[r].abs() } else { z[r].abs() });
+        }
+        worst
+    }
+
+    /// `working` with one to three random inequality rows toggled, at most `limit` rows
+    /// in all.
+    fn toggle_rows(qp: &RandomQp, rng: &mut Lcg, working: &[bool], limit: usize) -> Vec<bool> {
+        let mut next = working.to_vec();
+        let n_ineq = qp.a.m - qp.n_eq;
+        let toggles = 1 + (rng.next().abs() * 3.0) as usize;
+        for _ in 0..toggles {
+            let r = qp.n_eq + ((rng.next().abs() * n_ineq as f64) as usize).min(n_ineq - 1);
+            let count = next.iter().filter(|&&w| w).count();
+            if next[r] || count < limit {
+                next[r] = !next[r];
+            }
+        }
+        next
+    }
+
+    #[test]
+    fn schur_updates_give_the_fresh_factorisations_solution() {
+        let mut updates = 0;
+        for seed in 0..20 {
+            let qp = random_qp(400 + seed, 12, 3, 10);
+            let data = data_of(&qp);
+            let mut rng = Lcg(seed);
+            let mut bordered = ActiveSetQp::new(&qp.p, &qp.a, qp.n_eq, 40);
+            // A sequence of working sets from one factorisation: rows join and leave, some
+            // return to the factorised set (their border columns are dropped or reused).
+            let mut working: Vec<bool> = (0..qp.a.m).map(|r| r < qp.n_eq + 3).collect();
+            kkt_solution(&mut bordered, &data, &working).expect("the first working set");
+            for step in 0..6 {
+                working = toggle_rows(&qp, &mut rng, &working, 10);
+                let x = kkt_solution(&mut bordered, &data, &working).expect("a Schur solve");
+                let mut fresh = ActiveSetQp::new(&qp.p, &qp.a, qp.n_eq, 0);
+                let x0 = kkt_solution(&mut fresh, &data, &working).expect("a factorisation");
+                let violation = working_set_violation(&qp, &working, &x);
+                assert!(violation < 1e-10, "seed {seed}, step {step}: {violation}");
+                let diff = max_diff(&x, &x0);
+                assert!(diff < 1e-9, "seed {seed}, step {step}: differs by {diff}");
+            }
+            assert_eq!(bordered.factorizations, 1, "seed {seed}: refactorised");
+            updates += bordered.schur_updates;
+        }
+        assert!(updates >= 100, "only {updates} Schur updates");
+    }
+
+    #[test]
+    fn corrections_through_the_schur_complement_match_refactorisations() {
+        let (mut updates, mut solved) = (0, 0);
+        for seed in 0..20 {
+            let qp = random_qp(500 + seed, 12, 3, 10);
+            let equalities_only: Vec<bool> = (0..qp.a.m).map(|r| r < qp.n_eq).collect();
+            let (with, with_factorizations, schur_updates) =
+                solve_counted(&qp, &equalities_only, 20, 40);
+            let (without, factorizations, none) = solve_counted(&qp, &equalities_only, 20, 0);
+            assert_eq!(none, 0);
+            assert_eq!(with.is_some(), without.is_some(), "seed {seed}");
+            if let (Some((d, z, s)), Some((d0, z0, _))) = (with, without) {
+                assert!(kkt_violation(&qp, &d, &z, &s) < 1e-9, "seed {seed}");
+                assert!(max_diff(&d, &d0) < 1e-9, "seed {seed}: steps differ");
+                assert!(max_diff(&z, &z0) < 1e-9, "seed {seed}: multipliers differ");
+                // Each correction is a Schur update or a factorisation, never both.
+                assert_eq!(with_factorizations + schur_updates, factorizations);
+                solved += 1;
+                updates += schur_updates;
+            }
+        }
+        assert!(
+            solved >= 10 && updates >= 10,
+            "{solved} solved, {updates} updates"
+        );
+
+        let mut elastic_updates = 0;
+        for seed in 0..20 {
+            let qp = random_infeasible_qp(600 + seed);
+            let mut other = random_infeasible_qp(600 + seed);
+            let mut rng = Lcg(seed);
+            for b in other.b.iter_mut() {
+                *b += 0.05 * rng.next();
+            }
+            let (_, states) = clarabel_elastic(&other, 2.0);
+            let (with, schur_updates) = solve_elastic_counted(&qp, 2.0, &states, 15, 40);
+            let (without, _) = solve_elastic_counted(&qp, 2.0, &states, 15, 0);
+            assert_eq!(with.is_some(), without.is_some(), "seed {seed}");
+            if let (Some((d, z)), Some((d0, z0))) = (with, without) {
+                assert!(l1_violation(&qp, 2.0, &d, &z) < 1e-9, "seed {seed}");
+                assert!(
+                    max_diff(&d, &d0) < 1e-9,
+                    "seed {seed}: elastic steps differ"
+                );
+                assert!(
+                    max_diff(&z, &z0) < 1e-9,
+                    "seed {seed}: elastic duals differ"
+                );
+                elastic_updates += schur_updates;
+            }
+        }
+        assert!(
+            elastic_updates >= 5,
+            "only {elastic_updates} elastic Schur updates"
+        );
+    }
+
+    #[test]
+    fn a_large_or_singular_border_refactorises() {
+        let qp = random_qp(700, 12, 3, 10);
+        let data = data_of(&qp);
+        let base: Vec<bool> = (0..qp.a.m).map(|r| r < qp.n_eq).collect();
+        // Four rows join: more than the two the solver allows.
+        let mut working = base.clone();
+        working[qp.n_eq..qp.n_eq + 4].fill(true);
+        let mut small = ActiveSetQp::new(&qp.p, &qp.a, qp.n_eq, 2);
+        kkt_solution(&mut small, &data, &base).unwrap();
+        let x = kkt_solution(&mut small, &data, &working).unwrap();
+        assert_eq!((small.factorizations, small.schur_updates), (2, 0));
+        assert!(working_set_violation(&qp, &working, &x) < 1e-10);
+
+        // A joining row equal to a row of the factorised working set: S is singular (of
+        // the order of the regularisation).
+        let mut twin = random_qp(700, 12, 3, 10);
+        let (first, second) = (qp.n_eq, qp.n_eq + 1);
+        for col in 0..twin.a.n {
+            let k = twin.a.colptr[col];
+            twin.a.nzval[k + second] = twin.a.nzval[k + first];
+        }
+        twin.b[second] = twin.b[first];
+        let data = data_of(&twin);
+        let mut base = base.clone();
+        base[first] = true;
+        let mut working = base.clone();
+        working[second] = true;
+        let mut solver = ActiveSetQp::new(&twin.p, &twin.a, twin.n_eq, 40);
+        kkt_solution(&mut solver, &data, &base).unwrap();
+        solver.working.copy_from_slice(&working);
+        solver.prepare(&data);
+        assert_eq!((solver.factorizations, solver.schur_updates), (2, 0));
     }
 }

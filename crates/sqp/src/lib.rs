@@ -36,6 +36,7 @@ mod line_search;
 mod merit;
 mod qp;
 mod result;
+mod schur;
 mod settings;
 mod solver;
 mod warm;

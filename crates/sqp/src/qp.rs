@@ -66,8 +66,10 @@ pub(crate) struct QpSubproblem {
     z: Vec<f64>,
     /// The last solution's primal slacks `s = b - A d` of the constraint rows.
     s: Vec<f64>,
-    /// Time spent in Clarabel (setup, updates, solves).
+    /// Time spent in QP solves (the active-set solve and Clarabel).
     pub elapsed: Duration,
+    /// Of `elapsed`, the time in the active-set solve (failed attempts included).
+    active_set_elapsed: Duration,
     /// Clarabel iterations summed over all solves.
     pub iterations: usize,
     /// Number of solves.
@@ -85,6 +87,12 @@ pub(crate) struct QpCounts {
     pub warm_solves: usize,
     /// `LDL'` factorisations of the active-set KKT system.
     pub factorizations: usize,
+    /// Back-solves with those factorisations.
+    pub back_solves: usize,
+    /// Working-set corrections made by a Schur-complement update, not a factorisation.
+    pub schur_updates: usize,
+    /// Time in the active-set solve.
+    pub active_set_time: Duration,
 }
 
 impl QpSubproblem {
@@ -133,7 +141,7 @@ impl QpSubproblem {
         }
         let active_set = options
             .qp_warm_start
-            .then(|| ActiveSetQp::new(&p, &a, layout.n_eq));
+            .then(|| ActiveSetQp::new(&p, &a, layout.n_eq, options.qp_schur_max_rows));
         Self {
             n,
             n_eq: layout.n_eq,
@@ -158,6 +166,7 @@ impl QpSubproblem {
             z: vec![0.0; n_rows],
             s: vec![0.0; n_rows],
             elapsed: Duration::ZERO,
+            active_set_elapsed: Duration::ZERO,
             iterations: 0,
             solves: 0,
         }
@@ -237,28 +246,31 @@ impl QpSubproblem {
 
     /// How the QPs were solved so far.
     pub(crate) fn counts(&self) -> QpCounts {
-        let (warm_solves, factorizations) = self
-            .active_set
-            .as_ref()
-            .map_or((0, 0), |s| (s.solves, s.factorizations));
-        QpCounts {
+        let mut counts = QpCounts {
             clarabel_iterations: self.iterations,
             solves: self.solves,
-            warm_solves,
-            factorizations,
+            active_set_time: self.active_set_elapsed,
+            ..QpCounts::default()
+        };
+        if let Some(s) = self.active_set.as_ref() {
+            counts.warm_solves = s.solves;
+            counts.factorizations = s.factorizations;
+            counts.back_solves = s.back_solves();
+            counts.schur_updates = s.schur_updates;
         }
+        counts
     }
 
     /// Prepares a reused QP for a new solve: zero counters and time, no predicted active
     /// set (the symbolic factorisation and the Clarabel solvers are kept).
     pub(crate) fn start_solve(&mut self) {
         self.elapsed = Duration::ZERO;
+        self.active_set_elapsed = Duration::ZERO;
         self.iterations = 0;
         self.solves = 0;
         if let Some(active_set) = self.active_set.as_mut() {
             active_set.forget();
-            active_set.factorizations = 0;
-            active_set.solves = 0;
+            active_set.reset_counts();
         }
     }
 
@@ -276,7 +288,9 @@ impl QpSubproblem {
         let start = Instant::now();
         if let Some(active_set) = self.active_set.as_mut() {
             let (data, mut out) = warm_view(&self.plain, &mut self.d, &mut self.z, &mut self.s);
-            if active_set.solve(&data, &mut out, self.active_set_changes, self.qp_tol) {
+            let solved = active_set.solve(&data, &mut out, self.active_set_changes, self.qp_tol);
+            self.active_set_elapsed += start.elapsed();
+            if solved {
                 active_set.predict(&self.z, &self.s);
                 return self.finish(start, 0, QpOutcome::Solved);
             }
@@ -306,13 +320,15 @@ impl QpSubproblem {
         if let Some(active_set) = self.active_set.as_mut() {
             let (data, mut out) = warm_view(&self.plain, &mut self.d, &mut self.z, &mut self.s);
             let elastic = (nu, self.relaxable.as_slice());
-            if active_set.solve_elastic(
+            let solved = active_set.solve_elastic(
                 &data,
                 elastic,
                 &mut out,
                 self.active_set_changes,
                 self.qp_tol,
-            ) {
+            );
+            self.active_set_elapsed += start.elapsed();
+            if solved {
                 active_set.predict_from_elastic();
                 return self.finish(start, 0, QpOutcome::Solved);
             }

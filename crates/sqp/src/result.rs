@@ -77,6 +77,14 @@ pub struct SolveStats {
     pub qp_warm_solves: usize,
     /// Sparse `LDL'` factorisations of the active-set KKT system.
     pub qp_factorizations: usize,
+    /// Back-solves with those factorisations (iterative-refinement steps and
+    /// Schur-complement columns).
+    pub qp_back_solves: usize,
+    /// Working-set corrections solved through a Schur complement of an earlier
+    /// factorisation instead of a new one.
+    pub qp_schur_updates: usize,
+    /// Of the QP time, the time in the active-set solves (failed attempts included).
+    pub qp_active_set_time: Duration,
     /// Wall-time breakdown.
     pub time: TimeBreakdown,
 }

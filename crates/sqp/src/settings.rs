@@ -192,6 +192,12 @@ pub struct SqpSettings {
     /// Corrections of the predicted active set (primal-dual active-set rule: add violated
     /// rows, drop negative multipliers) tried before falling back to Clarabel. Default 15.
     pub qp_active_set_changes: usize,
+    /// Rows by which a corrected working set may differ from the factorised one and still
+    /// be solved through a Schur complement of that factorisation (one back-solve per
+    /// changed row instead of a refactorisation; a refactorisation also happens when the
+    /// new rows would cost more back-solves than a factorisation). 0 refactorises at every
+    /// correction. Default 40.
+    pub qp_schur_max_rows: usize,
     /// Number of times a major iteration may increase the regularisation and re-solve its
     /// QP (after a QP failure, a non-descent step or a failed line search). Default 10.
     pub max_retries: usize,
@@ -234,6 +240,7 @@ impl Default for SqpSettings {
             qp_max_iter: 200,
             qp_warm_start: true,
             qp_active_set_changes: 15,
+            qp_schur_max_rows: 40,
             max_retries: 10,
             bound_push: 1e-2,
             max_wall_time: f64::INFINITY,
@@ -288,6 +295,7 @@ impl SqpSettings {
         "qp_max_iter",
         "qp_warm_start",
         "qp_active_set_changes",
+        "qp_schur_max_rows",
         "max_retries",
         "bound_push",
         "max_wall_time",
@@ -484,6 +492,7 @@ impl SqpSettings {
             "qp_active_set_changes" => {
                 next.qp_active_set_changes = as_count(name, &value, allowed::COUNT)?
             }
+            "qp_schur_max_rows" => next.qp_schur_max_rows = as_count(name, &value, allowed::COUNT)?,
             "max_retries" => next.max_retries = as_count(name, &value, allowed::COUNT)?,
             "bound_push" => next.bound_push = as_float(name, &value, allowed::BOUND_PUSH)?,
             "max_wall_time" => next.max_wall_time = as_float(name, &value, allowed::WALL_TIME)?,

@@ -1030,6 +1030,9 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                 qp_solves: counts.solves,
                 qp_warm_solves: counts.warm_solves,
                 qp_factorizations: counts.factorizations,
+                qp_back_solves: counts.back_solves,
+                qp_schur_updates: counts.schur_updates,
+                qp_active_set_time: counts.active_set_time,
                 time: TimeBreakdown {
                     evaluation,
                     qp,
