@@ -6,7 +6,14 @@ from kkt_check import kkt_residual
 
 import rusttraj as rt
 from rusttraj.benchmark.metrics import passes
-from rusttraj.benchmark.sqp_ratios import Case, compare, format_table, problem, start
+from rusttraj.benchmark.sqp_ratios import (
+    Case,
+    compare,
+    format_globalizations,
+    format_table,
+    problem,
+    start,
+)
 
 
 @pytest.fixture(scope="module")
@@ -57,6 +64,7 @@ def test_sqp_iteration_limit_is_a_status_not_an_error():
     [
         ({"no_such_option": 1}, ["no_such_option", "max_iter"]),
         ({"hessian": "newton"}, ["hessian", "exact", "bfgs"]),
+        ({"globalization": "sl1qp"}, ["globalization", "funnel", "merit", "filter"]),
         ({"tol": [1, 2]}, ["tol"]),
     ],
 )
@@ -140,6 +148,34 @@ def test_funnel_sqp_solves_one_obstacle_from_the_zero_guess(scheme, nodes):
     assert sqp.stats["primal_infeasibility"] <= 1e-6
     assert sqp.stats["dual_infeasibility"] <= 1e-6
     assert kkt_residual(sqp) <= 1e-5
+
+
+@pytest.mark.parametrize(
+    "task, scheme, nodes, init",
+    [
+        ("one_obstacle", "trapezoidal", 40, "zero"),
+        ("one_obstacle", "hermite_simpson", 25, "zero"),
+        ("two_obstacles", "hermite_simpson", 100, "linear"),
+        ("two_obstacles_bounds", "trapezoidal", 100, "incremental"),
+    ],
+)
+def test_filter_sqp_reaches_the_funnel_minimum(task, scheme, nodes, init):
+    """The filter line search (with the same restoration phase) ends at the funnel's
+    minimum: same objective, same sides of the obstacles, KKT conditions met. From the
+    zero guess that minimum is IPOPT's (pinned above)."""
+    case = Case("ballbot", task, scheme, nodes, init)
+    prob, guess = problem(case), start(case)
+    kw = dict(scheme=scheme, nodes=nodes, solver="sqp", init=guess)
+    funnel = rt.solve(prob, **kw, options={"globalization": "funnel"})
+    filtered = rt.solve(prob, **kw, options={"globalization": "filter"})
+    assert funnel.success and filtered.success, (funnel.status, filtered.status)
+    assert filtered.objective == pytest.approx(funnel.objective, rel=1e-6)
+    if init == "zero":
+        assert filtered.objective == pytest.approx(ZERO_GUESS_MINIMA[(scheme, nodes)], rel=1e-5)
+    assert passes(filtered) == passes(funnel)
+    assert filtered.stats["primal_infeasibility"] <= 1e-6
+    assert filtered.stats["dual_infeasibility"] <= 1e-6
+    assert kkt_residual(filtered) <= 1e-5
 
 
 def test_infeasible_time_bounds_end_as_infeasible_at_a_reduced_violation():
@@ -249,3 +285,17 @@ def test_bench_sqp_rows_and_table():
     table = format_table(rows)
     assert "| ballbot/goto | trapezoidal | 30 | linear |" in table
     assert "none: the SQP reached IPOPT's minimum in every case." in table
+
+
+def test_bench_sqp_compares_globalizations_side_by_side():
+    cases = [Case("ballbot", "goto", "trapezoidal", 30, "linear")]
+    rows = {
+        g: compare(cases, repeats=1, sqp_options={"globalization": g}) for g in ("funnel", "filter")
+    }
+    assert all(r[0]["same_minimum"] for r in rows.values())
+    table = format_globalizations(rows)
+    assert "| case | scheme | N | init | funnel it / ratio | filter it / ratio |" in table
+    for g in rows:
+        r = rows[g][0]
+        assert f"{r['sqp_iterations']} / {r['ratio']:.2f}" in table
+    assert table.endswith("| IPOPT's minimum reached | | | | 1/1 | 1/1 |")

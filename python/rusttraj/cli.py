@@ -148,13 +148,22 @@ def _bench_sqp(args: argparse.Namespace) -> int:
     cases = sqp_ratios.default_cases(
         nodes=args.nodes, schemes=args.schemes, quadrotor_nodes=args.quadrotor_nodes
     )
-    rows = sqp_ratios.compare(
-        cases,
-        repeats=args.repeats,
-        sqp_time_limit=args.time_limit,
-        progress=lambda what: print(what, file=sys.stderr, flush=True),
-    )
-    print(sqp_ratios.format_table(rows))
+    rows_by_name: dict[str, list[dict[str, object]]] = {}
+    for name in args.globalization or [None]:
+        rows = sqp_ratios.compare(
+            cases,
+            repeats=args.repeats,
+            sqp_time_limit=args.time_limit,
+            progress=lambda what: print(what, file=sys.stderr, flush=True),
+            sqp_options={"globalization": name} if name else None,
+        )
+        if name:
+            print(f"\nglobalization = {name}\n")
+            rows_by_name[name] = rows
+        print(sqp_ratios.format_table(rows))
+    if len(rows_by_name) > 1:
+        print("\nSQP iterations and SQP/IPOPT time ratio by globalization:\n")
+        print(sqp_ratios.format_globalizations(rows_by_name))
     return 0
 
 
@@ -411,6 +420,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sqp.add_argument("--repeats", type=_positive, default=3)
     sqp.add_argument("--time-limit", type=float, default=120.0, help="per SQP solve [s]")
+    sqp.add_argument(
+        "--globalization",
+        nargs="+",
+        choices=["funnel", "merit", "filter"],
+        help="run the cases once per SQP globalisation given and compare them (default: "
+        "the SQP's default only)",
+    )
     sqp.set_defaults(func=_bench_sqp)
     replan = bench_sub.add_parser(
         "replan",

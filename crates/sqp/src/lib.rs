@@ -28,6 +28,7 @@ mod convexify;
 mod coo;
 mod error;
 mod eval;
+mod filter;
 mod funnel;
 mod hessian;
 mod kkt;

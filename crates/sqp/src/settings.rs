@@ -57,6 +57,21 @@ pub enum Globalization {
     /// Backtracking on the l1 exact-penalty merit `f + nu theta`, `nu` raised to exceed the
     /// multipliers and the elastic QP's steering penalty.
     Merit,
+    /// The line-search filter method (see the `filter` module): a trial point must not be
+    /// dominated by an earlier iterate in the filter of `(theta, f)` pairs, and must either
+    /// decrease the objective by the Armijo fraction (when the predicted decrease dominates
+    /// the violation) or reduce the violation or the objective by a margin; iterates left by
+    /// other steps enter the filter. It shares the funnel's restoration phase, which it
+    /// enters when the step length falls below its smallest useful value.
+    Filter,
+}
+
+impl Globalization {
+    /// Whether an infeasible or degenerate QP, or a failed line search, starts the
+    /// restoration phase (instead of the elastic QP of [`Globalization::Merit`]).
+    pub fn has_restoration(self) -> bool {
+        matches!(self, Globalization::Funnel | Globalization::Filter)
+    }
 }
 
 /// A value given to [`SqpSettings::set_option`].
@@ -130,7 +145,7 @@ pub struct SqpSettings {
     pub tol: f64,
     /// Hessian of the QP subproblems (`"exact"` or `"bfgs"`). Default [`HessianMode::Exact`].
     pub hessian: HessianMode,
-    /// Step acceptance (`"funnel"` or `"merit"`). Default [`Globalization::Funnel`].
+    /// Step acceptance (`"funnel"`, `"merit"` or `"filter"`). Default [`Globalization::Funnel`].
     pub globalization: Globalization,
     /// Convexification of the exact Hessian (`"augmented"`, `"inertia"` or
     /// `"gershgorin"`). Default [`Convexification::Augmented`].
@@ -256,7 +271,7 @@ mod allowed {
     pub const POSITIVE_COUNT: &str = "an integer >= 1";
     pub const BOOL: &str = "true or false";
     pub const HESSIAN: &str = "\"exact\" or \"bfgs\"";
-    pub const GLOBALIZATION: &str = "\"funnel\" or \"merit\"";
+    pub const GLOBALIZATION: &str = "\"funnel\", \"merit\" or \"filter\"";
     pub const CONVEXIFICATION: &str = "\"augmented\", \"inertia\" or \"gershgorin\"";
     pub const AUGMENTATION_MAX: &str = "a finite number >= augmentation_init";
     pub const UNIT_OPEN: &str = "a number in (0, 1)";
@@ -451,6 +466,7 @@ impl SqpSettings {
                 next.globalization = match as_str(name, &value, allowed::GLOBALIZATION)? {
                     "funnel" => Globalization::Funnel,
                     "merit" => Globalization::Merit,
+                    "filter" => Globalization::Filter,
                     _ => return Err(invalid(name, &value, allowed::GLOBALIZATION)),
                 }
             }

@@ -18,6 +18,7 @@
 use crate::coo::CooPattern;
 use crate::error::SqpError;
 use crate::eval::Evaluator;
+use crate::filter::Filter;
 use crate::funnel::{Funnel, Prediction, StepKind};
 use crate::hessian::HessianModel;
 use crate::kkt::{residuals, KktPoint, KktResiduals};
@@ -209,6 +210,7 @@ struct Run<'a, N: Nlp + ?Sized> {
     qp: QpSubproblem,
     penalty: Penalty,
     funnel: Funnel,
+    filter: Filter,
     /// The restoration phase, while it lasts.
     restoration: Option<Restoration>,
     iterations: usize,
@@ -334,6 +336,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             qp,
             penalty: Penalty::new(settings.penalty_init, settings.penalty_max),
             funnel: Funnel::new(0.0, settings.armijo),
+            filter: Filter::new(0.0, settings.armijo),
             restoration: None,
             iterations: 0,
             stalled_iterations: 0,
@@ -388,6 +391,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         }
         self.theta = violation(&self.layout, &self.g);
         self.funnel = Funnel::new(self.theta, self.settings.armijo);
+        self.filter = Filter::new(self.theta, self.settings.armijo);
         if !self
             .eval
             .derivatives(&self.y, &mut self.grad, &mut self.jac_vals)
@@ -431,7 +435,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                 penalty: self.penalty.nu(),
                 funnel_width: match self.settings.globalization {
                     Globalization::Funnel => self.funnel.width(),
-                    Globalization::Merit => f64::INFINITY,
+                    Globalization::Merit | Globalization::Filter => f64::INFINITY,
                 },
                 regularization: self.hessian.delta(),
                 augmentation: self.hessian.rho(),
@@ -502,6 +506,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                             self.merit_line_search(slope, prediction.allowance, elastic)?
                         }
                         Globalization::Funnel => self.funnel_line_search(&prediction, elastic)?,
+                        Globalization::Filter => self.filter_line_search(&prediction, elastic)?,
                     };
                     if accepted {
                         return self.track_stall(stalled);
@@ -509,7 +514,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                     if stalled {
                         return Err(Status::Infeasible);
                     }
-                    if self.settings.globalization == Globalization::Funnel {
+                    if self.settings.globalization.has_restoration() {
                         return self.enter_restoration();
                     }
                     force_elastic = true;
@@ -521,6 +526,9 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
 
     /// Starts the restoration phase at the current iterate and takes its first step.
     fn enter_restoration(&mut self) -> Result<(), Status> {
+        if self.settings.globalization == Globalization::Filter {
+            self.filter.augment(self.f, self.theta);
+        }
         self.restoration = Some(Restoration {
             theta_entry: self.theta,
             zeta: RESTORATION_PROXIMAL,
@@ -599,7 +607,9 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                 };
                 self.restoration = Some(phase);
                 self.accept(alpha, false)?;
-                if self.theta <= RESTORATION_REDUCTION * phase.theta_entry {
+                if self.theta <= RESTORATION_REDUCTION * phase.theta_entry
+                    && self.restoration_may_end()
+                {
                     self.leave_restoration();
                     return Ok(());
                 }
@@ -607,6 +617,13 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             }
         }
         Err(Status::NumericalFailure)
+    }
+
+    /// Whether the globalisation takes the restored iterate: for the filter, it must be
+    /// acceptable to the filter (which holds the iterate the phase started from).
+    fn restoration_may_end(&self) -> bool {
+        self.settings.globalization != Globalization::Filter
+            || self.filter.admits(self.f, self.theta)
     }
 
     /// Ends the restoration phase: the funnel shrinks as after a violation step, and the
@@ -645,7 +662,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         let elastic = force_elastic
             || match self.qp.solve() {
                 QpOutcome::Solved => false,
-                QpOutcome::Infeasible if self.settings.globalization == Globalization::Funnel => {
+                QpOutcome::Infeasible if self.settings.globalization.has_restoration() => {
                     return Direction::Restore
                 }
                 QpOutcome::Infeasible => true,
@@ -695,7 +712,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         .max(0.0);
         if !elastic {
             let lambda_max = self.lambda_qp.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
-            if self.settings.globalization == Globalization::Funnel
+            if self.settings.globalization.has_restoration()
                 && lambda_max > RESTORATION_MULTIPLIER_LIMIT
                 && self.layout.max_violation(&self.g) > self.settings.tol
             {
@@ -733,6 +750,16 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                 self.funnel.update_sigma(&prediction);
                 prediction.allowance = noise;
                 if !self.funnel.is_useful(&prediction) {
+                    return Direction::Retry;
+                }
+            }
+            Globalization::Filter => {
+                let noise = QP_NOISE * self.settings.qp_tol * (1.0 + self.f.abs() + self.theta);
+                prediction.allowance = noise;
+                // A step predicting neither an objective nor a violation decrease (beyond
+                // the QP's accuracy) is not worth a line search: regularise and retry.
+                let useful = prediction.pred_f > -noise || prediction.pred_h > noise;
+                if !(prediction.pred_f.is_finite() && prediction.pred_h.is_finite() && useful) {
                     return Direction::Retry;
                 }
             }
@@ -817,31 +844,11 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
     }
 
     /// Backtracking along `d` until the funnel accepts a trial point (see
-    /// [`Funnel::test`]), with a second-order correction after the full step is rejected;
-    /// accepts the step on success.
+    /// [`Funnel::test`]); accepts the step on success.
     fn funnel_line_search(&mut self, p: &Prediction, elastic: bool) -> Result<bool, Status> {
-        let start = Instant::now();
-        let nested = self.eval.elapsed + self.qp.elapsed;
-        let mut alpha = 1.0;
-        let mut soc_pending = self.settings.second_order_correction && !elastic;
-        let accepted = loop {
-            self.trial(alpha, false);
-            if let Some(kind) = self.funnel.test(p, alpha, self.f_trial, self.theta_trial) {
-                break Some((alpha, kind));
-            }
-            if soc_pending {
-                soc_pending = false;
-                if let Some(kind) = self.funnel_second_order_correction(p) {
-                    break Some((alpha, kind));
-                }
-            }
-            alpha *= 0.5;
-            if alpha < self.settings.min_step {
-                break None;
-            }
-        };
-        let inner = (self.eval.elapsed + self.qp.elapsed).saturating_sub(nested);
-        self.line_search_time += start.elapsed().saturating_sub(inner);
+        let accepted = self.halving_search(elastic, self.settings.min_step, |run, alpha| {
+            run.funnel.test(p, alpha, run.f_trial, run.theta_trial)
+        });
         match accepted {
             Some((alpha, kind)) => {
                 self.funnel.accept(kind, self.theta_trial);
@@ -851,16 +858,60 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         }
     }
 
-    /// The funnel's test of the second-order corrected point `y + d_soc` (see
-    /// [`Run::second_order_correction`]).
-    fn funnel_second_order_correction(&mut self, p: &Prediction) -> Option<StepKind> {
-        if !self.solve_correction() {
-            return None;
+    /// Backtracking along `d` until the filter accepts a trial point (see
+    /// [`Filter::test`]), down to the filter's smallest useful step length; accepts the
+    /// step on success.
+    fn filter_line_search(&mut self, p: &Prediction, elastic: bool) -> Result<bool, Status> {
+        let alpha_min = self.filter.alpha_min(p).max(self.settings.min_step);
+        let accepted = self.halving_search(elastic, alpha_min, |run, alpha| {
+            run.filter.test(p, alpha, run.f_trial, run.theta_trial)
+        });
+        match accepted {
+            Some((alpha, kind)) => {
+                self.filter.accept(kind, p);
+                self.accept(alpha, true).map(|_| true)
+            }
+            None => Ok(false),
         }
-        self.trial(1.0, true);
-        let kind = self.funnel.test(p, 1.0, self.f_trial, self.theta_trial)?;
-        self.d.copy_from_slice(&self.d_soc);
-        Some(kind)
+    }
+
+    /// Halves the step length from 1 until `test` accepts the trial point in the trial
+    /// buffers, with a second-order correction (tested as the full step) after the full
+    /// step is rejected, unless the step is elastic; `None` once below `alpha_min`. On
+    /// success the trial buffers hold the accepted point and `d` its step.
+    fn halving_search<K>(
+        &mut self,
+        elastic: bool,
+        alpha_min: f64,
+        test: impl Fn(&Self, f64) -> Option<K>,
+    ) -> Option<(f64, K)> {
+        let start = Instant::now();
+        let nested = self.eval.elapsed + self.qp.elapsed;
+        let mut alpha = 1.0;
+        let mut soc_pending = self.settings.second_order_correction && !elastic;
+        let accepted = loop {
+            self.trial(alpha, false);
+            if let Some(kind) = test(self, alpha) {
+                break Some((alpha, kind));
+            }
+            if soc_pending {
+                soc_pending = false;
+                if self.solve_correction() {
+                    self.trial(1.0, true);
+                    if let Some(kind) = test(self, 1.0) {
+                        self.d.copy_from_slice(&self.d_soc);
+                        break Some((alpha, kind));
+                    }
+                }
+            }
+            alpha *= 0.5;
+            if alpha < alpha_min {
+                break None;
+            }
+        };
+        let inner = (self.eval.elapsed + self.qp.elapsed).saturating_sub(nested);
+        self.line_search_time += start.elapsed().saturating_sub(inner);
+        accepted
     }
 
     /// Backtracking on the merit function along `d`; accepts the step on success.

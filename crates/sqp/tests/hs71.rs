@@ -66,6 +66,22 @@ fn hs71_default_exact_hessian_augmented() {
 }
 
 #[test]
+fn hs71_filter_reaches_the_funnel_optimum() {
+    let filter = solve(&[("globalization", "filter")]);
+    let funnel = solve(&[("globalization", "funnel")]);
+    check(&filter);
+    check(&funnel);
+    assert!((filter.objective - funnel.objective).abs() <= 1e-9 * Hs71::F_STAR);
+    for (a, b) in filter.y.iter().zip(&funnel.y) {
+        assert!((a - b).abs() <= 1e-6, "{:?} vs {:?}", filter.y, funnel.y);
+    }
+    println!(
+        "filter: {} iterations, funnel: {}",
+        filter.stats.iterations, funnel.stats.iterations
+    );
+}
+
+#[test]
 fn hs71_exact_hessian_inertia_regularization() {
     let r = solve(&[("convexification", "inertia")]);
     check(&r);

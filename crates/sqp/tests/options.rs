@@ -67,7 +67,11 @@ fn invalid_values_name_the_option_and_the_allowed_values() {
     let mut s = SqpSettings::default();
     let cases: [(&str, OptionValue, &str); 8] = [
         ("hessian", "newton".into(), "\"exact\" or \"bfgs\""),
-        ("globalization", "filter".into(), "\"funnel\" or \"merit\""),
+        (
+            "globalization",
+            "sl1qp".into(),
+            "\"funnel\", \"merit\" or \"filter\"",
+        ),
         (
             "convexification",
             1.into(),

@@ -122,6 +122,16 @@ fn disk_constrained_inertia_and_bfgs() {
 }
 
 #[test]
+fn disk_constrained_with_the_filter_from_three_starts() {
+    // Inside the disk, on the far side outside it, and far outside (theta = 17.5).
+    for y0 in [[0.0, 0.0], [-1.2, 1.0], [3.0, -2.0]] {
+        let r = solve(&[("globalization", "filter")], Some(R2), y0);
+        check_constrained(&r);
+        println!("filter from {y0:?}: {} iterations", r.stats.iterations);
+    }
+}
+
+#[test]
 fn unconstrained_from_standard_start() {
     let r = solve(&[], None, [-1.2, 1.0]);
     assert_eq!(r.status, Status::Solved, "{r:?}");

@@ -89,7 +89,11 @@ fn solve(globalization: Globalization, soc: bool, theta: f64) -> (SqpResult, Vec
 
 #[test]
 fn second_order_correction_keeps_full_steps() {
-    for globalization in [Globalization::Merit, Globalization::Funnel] {
+    for globalization in [
+        Globalization::Merit,
+        Globalization::Funnel,
+        Globalization::Filter,
+    ] {
         for theta in [0.3, 0.8] {
             let (with, steps_with) = solve(globalization, true, theta);
             let (without, steps_without) = solve(globalization, false, theta);
@@ -113,8 +117,9 @@ fn second_order_correction_keeps_full_steps() {
                 assert!(with.stats.iterations < without.stats.iterations);
                 assert!(short(&steps_with) < short(&steps_without));
             } else {
-                // The funnel accepts a violation increase inside its bound, so the full step
-                // is often accepted without the correction: the correction must not hurt.
+                // The funnel accepts a violation increase inside its bound and the filter
+                // one that the objective pays for, so the full step is often accepted
+                // without the correction: the correction must not hurt.
                 assert!(with.stats.iterations <= without.stats.iterations);
                 assert!(short(&steps_with) <= short(&steps_without));
             }

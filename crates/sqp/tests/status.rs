@@ -129,30 +129,47 @@ fn solver() -> SqpSolver {
 
 #[test]
 fn nonlinear_infeasible_problem_is_reported() {
-    for hessian in ["exact", "bfgs"] {
+    let cases = [("exact", "funnel"), ("bfgs", "funnel"), ("exact", "filter")];
+    for (hessian, globalization) in cases {
         let mut settings = SqpSettings::default();
         settings.set_option("hessian", hessian.into()).unwrap();
+        settings
+            .set_option("globalization", globalization.into())
+            .unwrap();
         let r = SqpSolver::new(settings)
             .unwrap()
             .solve(&mut NegativeSquare::new(), &[1.0])
             .unwrap();
-        assert_eq!(r.status, Status::Infeasible, "{hessian}: {r:?}");
+        assert_eq!(
+            r.status,
+            Status::Infeasible,
+            "{hessian} {globalization}: {r:?}"
+        );
         // The violation x^2 + 1 is minimised at x = 0.
-        assert!(r.y[0].abs() <= 1e-6, "{hessian}: {:?}", r.y);
+        assert!(r.y[0].abs() <= 1e-6, "{hessian} {globalization}: {:?}", r.y);
         assert!((r.kkt.primal_infeasibility - 1.0).abs() <= 1e-6);
     }
 }
 
 #[test]
 fn linear_infeasible_problem_is_reported() {
-    let r = solver().solve(&mut BoxedSum::new(), &[0.2, 0.3]).unwrap();
-    assert_eq!(r.status, Status::Infeasible, "{r:?}");
-    assert!(
-        (r.y[0] - 1.0).abs() <= 1e-6 && (r.y[1] - 1.0).abs() <= 1e-6,
-        "{:?}",
-        r.y
-    );
-    assert!((r.kkt.primal_infeasibility - 1.0).abs() <= 1e-6);
+    for globalization in ["funnel", "filter"] {
+        let mut settings = SqpSettings::default();
+        settings
+            .set_option("globalization", globalization.into())
+            .unwrap();
+        let r = SqpSolver::new(settings)
+            .unwrap()
+            .solve(&mut BoxedSum::new(), &[0.2, 0.3])
+            .unwrap();
+        assert_eq!(r.status, Status::Infeasible, "{globalization}: {r:?}");
+        assert!(
+            (r.y[0] - 1.0).abs() <= 1e-6 && (r.y[1] - 1.0).abs() <= 1e-6,
+            "{globalization}: {:?}",
+            r.y
+        );
+        assert!((r.kkt.primal_infeasibility - 1.0).abs() <= 1e-6);
+    }
 }
 
 #[test]

@@ -102,18 +102,19 @@ def compare(
     repeats: int = 3,
     sqp_time_limit: float = 120.0,
     progress: Callable[[str], None] | None = None,
+    sqp_options: dict[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
     """One row per case: both solvers' status, iterations, objective and median solve time
     over `repeats` solves (the SQP is stopped after `sqp_time_limit` s, and a failed first
     SQP solve is not repeated), the SQP/IPOPT time ratio, whether both found the same minimum,
-    and where the SQP's time went."""
+    and where the SQP's time went. `sqp_options` are further SQP options."""
     rows = []
     for case in cases:
         if progress:
             progress(f"{case.label} {case.scheme} N={case.nodes} {case.init}")
         init = start(case)
         ipopts = _solves(case, "ipopt", init, repeats, {})
-        options = {"max_wall_time": sqp_time_limit}
+        options = {**(sqp_options or {}), "max_wall_time": sqp_time_limit}
         sqps = _solves(case, "sqp", init, 1, options)
         if sqps[0].success:
             sqps += _solves(case, "sqp", init, repeats - 1, options)
@@ -198,4 +199,31 @@ def format_table(rows: list[dict[str, Any]]) -> str:
             f"| {r['sqp_objective']:.6f} | {r['ipopt_objective']:.6f} "
             f"| {r['sqp_passes']} / {r['ipopt_passes']} |"
         )
+    return "\n".join(lines)
+
+
+def format_globalizations(rows_by_name: dict[str, list[dict[str, Any]]]) -> str:
+    """Side by side, per case, the SQP's iterations and SQP/IPOPT time ratio under each
+    globalisation of `rows_by_name` (each a `compare` of the same cases), as Markdown;
+    an unsolved case shows its status, and the last line counts the cases solved."""
+    names = list(rows_by_name)
+    lines = [
+        "| case | scheme | N | init | " + " | ".join(f"{n} it / ratio" for n in names) + " |",
+        "|" + "---|" * (4 + len(names)),
+    ]
+
+    def cell(r: dict[str, Any]) -> str:
+        text = f"{r['sqp_iterations']} / {r['ratio']:.2f}"
+        if not r["same_minimum"]:
+            text += f" ({r['sqp_status'] if not r['sqp_success'] else 'other minimum'})"
+        return text
+
+    for rows in zip(*rows_by_name.values(), strict=True):
+        c = rows[0]["case"]
+        cells = " | ".join(cell(r) for r in rows)
+        lines.append(f"| {c.label} | {c.scheme} | {c.nodes} | {c.init} | {cells} |")
+    solved = " | ".join(
+        f"{sum(r['same_minimum'] for r in rows)}/{len(rows)}" for rows in rows_by_name.values()
+    )
+    lines.append(f"| IPOPT's minimum reached | | | | {solved} |")
     return "\n".join(lines)
