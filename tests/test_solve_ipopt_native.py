@@ -8,6 +8,7 @@ import pytest
 from kkt_check import kkt_residual
 
 import rusttraj as rt
+from rusttraj import _core
 from rusttraj.benchmark.metrics import passes
 from rusttraj.ipopt_native import default_library, library_path
 
@@ -96,3 +97,13 @@ def test_numbers_are_converted_to_the_options_type():
     options = {"max_cpu_time": 20, "print_frequency_iter": np.float64(2.0)}
     sol = rt.solve(prob, nodes=10, solver="ipopt_native", options=options)
     assert sol.success
+
+
+def test_starting_multipliers_are_checked():
+    tr = rt.tasks.ballbot("goto").transcribe("hermite_simpson", 20)
+    y0 = tr.initial_guess("linear").tolist()
+    path = library_path(default_library())
+    with pytest.raises(ValueError, match="give all three or none"):
+        _core.solve_ipopt_native(tr, path, y0, {}, [0.0] * tr.m)
+    with pytest.raises(ValueError, match=f"z_hi: expected {tr.n} entries, got 3"):
+        _core.solve_ipopt_native(tr, path, y0, {}, [0.0] * tr.m, [0.0] * tr.n, [0.0] * 3)

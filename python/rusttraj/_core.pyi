@@ -281,6 +281,12 @@ def solve_sqp(
 ) -> SqpResult: ...
 def check_sqp_options(options: dict[str, object]) -> None: ...
 def solve_ipopt_native(
-    tr: Transcription, library_path: str, y0: list[float], options: dict[str, object]
+    tr: Transcription,
+    library_path: str,
+    y0: list[float],
+    options: dict[str, object],
+    lambda_: list[float] | None = None,
+    z_lo: list[float] | None = None,
+    z_hi: list[float] | None = None,
 ) -> IpoptNativeResult: ...
 def ipopt_status_name(code: int, interrupted: bool = False) -> str: ...

@@ -441,7 +441,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     replan.add_argument("--tasks", nargs="+", metavar="TASK")
     replan.add_argument("--nodes", type=_positive, nargs="+")
-    replan.add_argument("--solvers", nargs="+", default=["ipopt", "sqp"], choices=["ipopt", "sqp"])
+    replan.add_argument(
+        "--solvers", nargs="+", default=["ipopt", "sqp"], choices=["ipopt", "ipopt_native", "sqp"]
+    )
     replan.add_argument(
         "--scheme", default="hermite_simpson", choices=["euler", "trapezoidal", "hermite_simpson"]
     )

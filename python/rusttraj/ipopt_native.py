@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from .ipopt import default_settings, typed_options
+from .ipopt import default_settings, typed_options, warm_start_options
 from .solver_result import SolverResult
 
 LIBRARIES = ("casadi", "cyipopt")
@@ -62,18 +62,30 @@ def default_library() -> str:
 
 
 def solve_ipopt_native(
-    tr: Any, y0: np.ndarray, tol: float, max_iter: int, options: dict[str, Any]
+    tr: Any,
+    y0: np.ndarray,
+    tol: float,
+    max_iter: int,
+    options: dict[str, Any],
+    duals: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> SolverResult:
     """Runs IPOPT from `y0` through the C interface of the libipopt named by
     `options["ipopt_library"]` (default: `default_library()`); the other options are
-    IPOPT's, numbers converted to the option's type as for solver "ipopt". Returns a
-    `SolverResult` as `solve_ipopt` does; never raises for a solver failure (Ctrl-C
-    gives status "interrupted")."""
+    IPOPT's, numbers converted to the option's type as for solver "ipopt". `duals =
+    (lagrange, zl, zu)` make it a primal-dual warm start with `warm_start_options`, as for
+    `solve_ipopt`. Returns a `SolverResult` as `solve_ipopt` does; never raises for a
+    solver failure (Ctrl-C gives status "interrupted")."""
     options = dict(options)
     path = library_path(str(options.pop("ipopt_library", default_library())))
-    settings = typed_options({**default_settings(tol, max_iter), **options})
+    settings = default_settings(tol, max_iter)
+    if duals is not None:
+        settings.update(warm_start_options(tol))
+    settings = typed_options({**settings, **options})
+    start = [] if duals is None else [np.asarray(d, dtype=np.float64).tolist() for d in duals]
     t0 = time.perf_counter()
-    r = _core.solve_ipopt_native(tr, path, np.asarray(y0, dtype=np.float64).tolist(), settings)
+    r = _core.solve_ipopt_native(
+        tr, path, np.asarray(y0, dtype=np.float64).tolist(), settings, *start
+    )
     wall = time.perf_counter() - t0
     callbacks = r.time_evaluation + r.time_hessian + r.time_callback_overhead
     timings = {

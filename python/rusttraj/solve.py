@@ -111,15 +111,15 @@ def solve_transcribed(
     Arguments as checked by `checked_settings`."""
     if not np.all(np.isfinite(y0)):
         raise ValueError("init: the initial guess has NaN or infinite entries")
+    ipopt_duals = None if duals is None else (duals.multipliers, *duals.bound_multipliers)
     if solver == "ipopt":
         from .ipopt import solve_ipopt
 
-        ipopt_duals = None if duals is None else (duals.multipliers, *duals.bound_multipliers)
         result = solve_ipopt(tr, y0, float(tol), int(max_iter), options, ipopt_duals)
     elif solver == "ipopt_native":
         from .ipopt_native import solve_ipopt_native
 
-        result = solve_ipopt_native(tr, y0, float(tol), int(max_iter), options)
+        result = solve_ipopt_native(tr, y0, float(tol), int(max_iter), options, ipopt_duals)
     else:
         from .sqp import solve_sqp
 
@@ -171,8 +171,6 @@ def warm_duals(prev: Solution, tr: Any, solver: str) -> tuple[Duals | None, str]
     """The multipliers (and, for the SQP, the working set) of `prev` for `solver` on the
     transcription `tr`, if its rows are laid out as `prev`'s (equal structure keys) and
     `prev` came from the same solver; else None and why."""
-    if solver == "ipopt_native":
-        return None, "primal only (ipopt_native does not take starting multipliers yet)"
     if prev.solver != solver:
         return None, f"primal only (the multipliers are {prev.solver}'s, not {solver}'s)"
     if prev.multipliers is None or prev.bound_multipliers is None:

@@ -6,7 +6,7 @@ use crate::result::PyIpoptNativeResult;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
-use rusttraj_ipopt::{IpoptLibrary, OptionValue};
+use rusttraj_ipopt::{IpoptLibrary, OptionValue, StartMultipliers};
 use rusttraj_transcription::Nlp;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
@@ -50,16 +50,23 @@ fn option_value(name: &str, value: &Bound<'_, PyAny>) -> PyResult<OptionValue> {
 }
 
 /// Solves `tr` from `y0` with the IPOPT in the shared library `library`; `options` are
-/// IPOPT options by name (int, float or str, in the option's own type). Returns an
-/// `IpoptNativeResult`; an option IPOPT rejects or a library without IPOPT's C interface raises
-/// ValueError. Ctrl-C (checked once per iteration) stops the solve.
+/// IPOPT options by name (int, float or str, in the option's own type). `lambda_`, `z_lo`
+/// and `z_hi` (all three or none) are starting constraint and bound multipliers, read by
+/// IPOPT when `warm_start_init_point` is "yes". Returns an `IpoptNativeResult`; an option
+/// IPOPT rejects, a start of the wrong size or a library without IPOPT's C interface
+/// raises ValueError. Ctrl-C (checked once per iteration) stops the solve.
 #[pyfunction]
+#[pyo3(signature = (tr, library_path, y0, options, lambda_=None, z_lo=None, z_hi=None))]
+#[allow(clippy::too_many_arguments)]
 pub fn solve_ipopt_native<'py>(
     py: Python<'py>,
     mut tr: PyRefMut<'py, PyTranscription>,
     library_path: &str,
     y0: Vec<f64>,
     options: &Bound<'py, PyDict>,
+    lambda_: Option<Vec<f64>>,
+    z_lo: Option<Vec<f64>>,
+    z_hi: Option<Vec<f64>>,
 ) -> PyResult<Py<PyIpoptNativeResult>> {
     if y0.len() != tr.inner.n() {
         return Err(PyValueError::new_err(format!(
@@ -78,10 +85,21 @@ pub fn solve_ipopt_native<'py>(
         })?;
         opts.push((name.clone(), option_value(&name, &value)?));
     }
+    let multipliers = match (&lambda_, &z_lo, &z_hi) {
+        (Some(lambda), Some(z_lo), Some(z_hi)) => Some(StartMultipliers { lambda, z_lo, z_hi }),
+        (None, None, None) => None,
+        _ => {
+            return Err(PyValueError::new_err(
+                "lambda_, z_lo, z_hi: give all three or none",
+            ))
+        }
+    };
     let nlp = &mut tr.inner;
     let mut keep_going = || Python::with_gil(|py| py.check_signals().is_ok());
     let result = py
-        .allow_threads(|| rusttraj_ipopt::solve(&lib, nlp, &y0, &opts, &mut keep_going))
+        .allow_threads(|| {
+            rusttraj_ipopt::solve(&lib, nlp, &y0, multipliers, &opts, &mut keep_going)
+        })
         .map_err(|e| PyValueError::new_err(e.0))?;
     PyIpoptNativeResult::new_py(py, result)
 }

@@ -447,23 +447,47 @@ fn index(what: &str, v: usize) -> Result<Index, IpoptError> {
     })
 }
 
-/// Solves `nlp` from `y0` with the IPOPT in `lib` and `options` (IPOPT's names and
-/// values). `keep_going` is called once per iteration; returning false stops the solve
-/// (IPOPT status 5, with `stopped_by_caller` set). An option IPOPT rejects is an error
-/// naming it; a solver failure is a status.
+/// The multipliers a primal-dual warm start begins from, as an earlier solve of an NLP
+/// with the same rows returned them: IPOPT reads them when its option
+/// `warm_start_init_point` is "yes" (and ignores them otherwise).
+#[derive(Debug, Clone, Copy)]
+pub struct StartMultipliers<'a> {
+    /// Constraint multipliers, one per row.
+    pub lambda: &'a [f64],
+    /// Lower and upper variable-bound multipliers, one per variable.
+    pub z_lo: &'a [f64],
+    pub z_hi: &'a [f64],
+}
+
+fn check_len(name: &str, v: &[f64], want: usize) -> Result<(), IpoptError> {
+    if v.len() != want {
+        return Err(IpoptError(format!(
+            "{name}: expected {want} entries, got {}",
+            v.len()
+        )));
+    }
+    Ok(())
+}
+
+/// Solves `nlp` from `y0` (and the multipliers `start`, see [`StartMultipliers`]) with
+/// the IPOPT in `lib` and `options` (IPOPT's names and values). `keep_going` is called
+/// once per iteration; returning false stops the solve (IPOPT status 5, with
+/// `stopped_by_caller` set). An option IPOPT rejects or a start of the wrong size is an
+/// error naming it; a solver failure is a status.
 pub fn solve(
     lib: &IpoptLibrary,
     nlp: &mut dyn Nlp,
     y0: &[f64],
+    start: Option<StartMultipliers<'_>>,
     options: &[(String, OptionValue)],
     keep_going: &mut dyn FnMut() -> bool,
 ) -> Result<IpoptResult, IpoptError> {
     let (n, m) = (nlp.n(), nlp.m());
-    if y0.len() != n {
-        return Err(IpoptError(format!(
-            "y0: expected {n} entries, got {}",
-            y0.len()
-        )));
+    check_len("y0", y0, n)?;
+    if let Some(start) = &start {
+        check_len("lambda", start.lambda, m)?;
+        check_len("z_lo", start.z_lo, n)?;
+        check_len("z_hi", start.z_hi, n)?;
     }
     let (mut y_lo, mut y_hi) = {
         let (lo, hi) = nlp.variable_bounds();
@@ -538,9 +562,10 @@ pub fn solve(
     unsafe { (lib.set_intermediate)(handle.problem, intermediate) };
     let mut y = y0.to_vec();
     let mut g = vec![0.0; m];
-    let mut lambda = vec![0.0; m];
-    let mut z_lo = vec![0.0; n];
-    let mut z_hi = vec![0.0; n];
+    let (mut lambda, mut z_lo, mut z_hi) = match start {
+        Some(s) => (s.lambda.to_vec(), s.z_lo.to_vec(), s.z_hi.to_vec()),
+        None => (vec![0.0; m], vec![0.0; n], vec![0.0; n]),
+    };
     let mut objective = f64::NAN;
     let mut state = State {
         nlp,
