@@ -201,18 +201,24 @@ def test_infeasible_time_bounds_end_as_infeasible_at_a_reduced_violation():
     assert l1_violation(sol.y) < l1_violation(np.asarray(tr.initial_guess("linear")))
 
 
-def test_sqp_solves_two_obstacles_bounds_from_the_linear_guess():
-    """The linear guess runs through the obstacle centres, where the keep-out rows have
-    nearly vanishing gradients: the QPs are infeasible or have huge multipliers, and the
-    restoration phase moves the path off the centres before the funnel minimises J."""
+@pytest.mark.parametrize("scheme", ["hermite_simpson", "trapezoidal"])
+def test_sqp_solves_two_obstacles_bounds_from_the_linear_guess(scheme):
+    """The linear guess runs through the obstacle centres and ignores the tilt-rate bounds:
+    the first QP is infeasible, and later QPs are feasible with huge multipliers (a nearly
+    degenerate linearisation). The restoration phases started by those keep a small weight
+    on the objective, so they move toward low J instead of wandering along the feasible
+    manifold, and the funnel then reaches IPOPT's minimum."""
     prob = rt.tasks.ballbot("two_obstacles_bounds")
-    kw = dict(scheme="hermite_simpson", nodes=100, init="linear")
+    kw = dict(scheme=scheme, nodes=100, init="linear")
     sqp = rt.solve(prob, solver="sqp", **kw)
     ipopt = rt.solve(prob, solver="ipopt", **kw)
     assert sqp.success, sqp.status
     assert passes(sqp) == passes(ipopt) == "RL"
     assert sqp.objective == pytest.approx(ipopt.objective, rel=1e-5)
     assert sqp.stats["dual_infeasibility"] <= 1e-6 and kkt_residual(sqp) <= 1e-5
+    # Loose bound, not a pinned count: 16-23 iterations measured on both schemes; the
+    # restoration without the objective weight took 91 on trapezoidal (IPOPT: about 60).
+    assert sqp.iterations <= 60
 
 
 def test_warm_started_qps_reach_the_same_minimum_as_clarabel_alone():

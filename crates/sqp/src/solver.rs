@@ -8,7 +8,8 @@
 //!   huge multipliers at an infeasible point, or a failed line search starts the
 //!   restoration phase: l1 Gauss-Newton steps (proximal elastic QPs) with a
 //!   Levenberg-Marquardt weight, until the violation has halved; a stationary point of the
-//!   violation ends the solve as infeasible.
+//!   violation ends the solve as infeasible. A phase started by huge multipliers of a
+//!   feasible QP keeps a small weight on the objective's gradient in its QPs.
 //! - Merit: the l1 penalty is updated and the merit function decides; an infeasible QP is
 //!   replaced by the elastic QP (Byrd-Nocedal-Waltz steering of its penalty).
 //!
@@ -79,6 +80,14 @@ const RESTORATION_PROXIMAL_FACTOR: f64 = 10.0;
 const RESTORATION_AGREEMENT: f64 = 0.5;
 /// Bounds of `zeta`.
 const RESTORATION_PROXIMAL_RANGE: (f64, f64) = (1e-8, 1e4);
+/// Weight of the objective's gradient in the restoration QPs of a phase started by huge
+/// multipliers of a feasible QP (relative to the l1 weight 1 of the violation). Measured on
+/// two_obstacles_bounds from the linear guess (N = 100): without it the phase took about 80
+/// Gauss-Newton steps along the feasible manifold of a nearly degenerate linearisation (91
+/// SQP iterations on trapezoidal); with 1e-2 the phase moves toward low objective and the
+/// solve takes 18 (trapezoidal) and 23 (Hermite-Simpson, was 28); 3e-2 took 16 and 16 but
+/// 24 instead of 19 on two_obstacles Hermite-Simpson; 1e-1 took 45 and 42.
+const RESTORATION_OBJECTIVE_WEIGHT: f64 = 1e-2;
 /// A restoration step whose linearised violation reduction is below this fraction of the
 /// violation means the iterate is a stationary point of the violation: infeasible if the
 /// constraints are violated by more than the tolerance.
@@ -181,9 +190,9 @@ enum Direction {
     },
     /// The QP failed or its step is unusable: regularise more and retry.
     Retry,
-    /// The linearised constraints are infeasible: the funnel globalisation enters its
-    /// restoration phase.
-    Restore,
+    /// The linearised constraints are infeasible (or, if `degenerate`, feasible with huge
+    /// multipliers): the funnel globalisation enters its restoration phase.
+    Restore { degenerate: bool },
     /// The iterate is an infeasible stationary point of the constraint violation.
     Infeasible,
 }
@@ -196,6 +205,8 @@ struct Restoration {
     theta_entry: f64,
     /// Current weight of the proximal term.
     zeta: f64,
+    /// Weight of the objective's gradient in the restoration QPs.
+    objective_weight: f64,
 }
 
 /// All state of one solve, allocated up front.
@@ -493,7 +504,14 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                 Direction::Retry => {
                     force_elastic = self.settings.globalization == Globalization::Merit
                 }
-                Direction::Restore => return self.enter_restoration(),
+                Direction::Restore { degenerate } => {
+                    let weight = if degenerate {
+                        RESTORATION_OBJECTIVE_WEIGHT
+                    } else {
+                        0.0
+                    };
+                    return self.enter_restoration(weight);
+                }
                 Direction::Infeasible => return Err(Status::Infeasible),
                 Direction::Step {
                     slope,
@@ -515,7 +533,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                         return Err(Status::Infeasible);
                     }
                     if self.settings.globalization.has_restoration() {
-                        return self.enter_restoration();
+                        return self.enter_restoration(0.0);
                     }
                     force_elastic = true;
                 }
@@ -524,14 +542,16 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         Err(Status::NumericalFailure)
     }
 
-    /// Starts the restoration phase at the current iterate and takes its first step.
-    fn enter_restoration(&mut self) -> Result<(), Status> {
+    /// Starts the restoration phase at the current iterate, with `objective_weight` on the
+    /// objective's gradient in its QPs, and takes its first step.
+    fn enter_restoration(&mut self, objective_weight: f64) -> Result<(), Status> {
         if self.settings.globalization == Globalization::Filter {
             self.filter.augment(self.f, self.theta);
         }
         self.restoration = Some(Restoration {
             theta_entry: self.theta,
             zeta: RESTORATION_PROXIMAL,
+            objective_weight,
         });
         self.stalled_iterations = 0;
         self.stall_theta = self.theta;
@@ -541,9 +561,13 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
     /// One step of the restoration phase: the elastic QP of `min theta` with the proximal
     /// term `zeta/2 |d|^2` as its only curvature (an l1 Gauss-Newton step: no multiplier
     /// estimates, whose size near degenerate linearisations is what derails the regular
-    /// QPs), and a backtracking search for an Armijo decrease of `theta`. Ends the phase
-    /// once `theta` has fallen to [`RESTORATION_REDUCTION`] of its value at the start;
-    /// reports an infeasible problem at a stationary point of the violation.
+    /// QPs), plus the phase's weight `w` on the objective's gradient, and a backtracking
+    /// search for an Armijo decrease of `theta`. A step with `w > 0` that predicts almost no
+    /// reduction of the violation is replaced by the step with `w = 0` (the objective must
+    /// not stop the restoration; the stationarity test below sees only pure feasibility
+    /// steps). Ends the phase once `theta` has fallen to [`RESTORATION_REDUCTION`] of its
+    /// value at the start; reports an infeasible problem at a stationary point of the
+    /// violation.
     fn restoration_iteration(&mut self) -> Result<(), Status> {
         self.qp.set_jacobian(&self.jac_vals);
         let Some(mut phase) = self.restoration else {
@@ -559,13 +583,9 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             p.fill(0.0);
             self.hessian.add_diagonal(p, phase.zeta);
             self.layout.fill_rhs(&self.g, &self.y, self.qp.b_mut());
-            self.qp.linear_parts().2.fill(0.0);
-            if self.qp.solve_elastic(1.0) != QpOutcome::Solved {
+            let Some(pred_h) = self.restoration_step(phase.objective_weight) else {
                 continue;
-            }
-            self.d.copy_from_slice(self.qp.step());
-            self.jac.mul(&self.jac_vals, &self.d, &mut self.jd);
-            let pred_h = self.theta - linearized_violation(&self.layout, &self.g, &self.jd);
+            };
             if pred_h <= RESTORATION_STATIONARY * self.theta {
                 if self.layout.max_violation(&self.g) > self.settings.tol {
                     return Err(Status::Infeasible);
@@ -626,6 +646,30 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             || self.filter.admits(self.f, self.theta)
     }
 
+    /// Solves the restoration QP (its Hessian and constraint values already loaded) with
+    /// weight `weight` on the objective's gradient, falling back to weight 0 if that step
+    /// predicts a reduction of the violation below [`RESTORATION_NEAR_STATIONARY`]. Leaves
+    /// the step in `d` and `J d` in `jd`; the predicted reduction of the violation, `None` if
+    /// a QP failed.
+    fn restoration_step(&mut self, mut weight: f64) -> Option<f64> {
+        loop {
+            let q = self.qp.linear_parts().2;
+            for (q, &g) in q.iter_mut().zip(&self.grad) {
+                *q = weight * g;
+            }
+            if self.qp.solve_elastic(1.0) != QpOutcome::Solved {
+                return None;
+            }
+            self.d.copy_from_slice(self.qp.step());
+            self.jac.mul(&self.jac_vals, &self.d, &mut self.jd);
+            let pred_h = self.theta - linearized_violation(&self.layout, &self.g, &self.jd);
+            if weight == 0.0 || pred_h > RESTORATION_NEAR_STATIONARY * self.theta {
+                return Some(pred_h);
+            }
+            weight = 0.0;
+        }
+    }
+
     /// Ends the restoration phase: the funnel shrinks as after a violation step, and the
     /// multipliers restart from zero (those from before the phase belong to QPs that were
     /// infeasible or nearly so).
@@ -663,7 +707,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             || match self.qp.solve() {
                 QpOutcome::Solved => false,
                 QpOutcome::Infeasible if self.settings.globalization.has_restoration() => {
-                    return Direction::Restore
+                    return Direction::Restore { degenerate: false }
                 }
                 QpOutcome::Infeasible => true,
                 QpOutcome::Failed => return Direction::Retry,
@@ -718,7 +762,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             {
                 // A barely feasible linearisation: its multipliers would derail the next
                 // Hessians (regularisation 1e16 and a stalled funnel were measured).
-                return Direction::Restore;
+                return Direction::Restore { degenerate: true };
             }
             self.penalty
                 .update(grad_d, dpd, self.theta - theta_lin, lambda_max);
