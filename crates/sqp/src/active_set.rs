@@ -17,7 +17,9 @@
 //! (`s_r = b_r - a_r d >= 0`) and the inequality rows in `W` have `z_r >= 0`. Otherwise the
 //! working set is corrected by the primal-dual active-set rule (add the violated rows, drop
 //! the rows with negative multipliers) a few times before the caller falls back to the
-//! interior-point solve.
+//! interior-point solve. A corrected working set is solved through the Schur complement of
+//! the factorised one (the `schur` module: one back-solve per changed row) while few rows
+//! have changed, and refactorised otherwise.
 //!
 //! The KKT matrix holds every row with a fixed pattern: a row outside `W` has its entries
 //! set to zero and its diagonal to -1, which decouples `z_r = 0`. Changing `W` therefore
