@@ -34,6 +34,25 @@ def test_user_models_python_block_runs_as_written(index):
     exec(code, {"__name__": f"user_models_block_{index}"})
 
 
+SQP_DOC = (ROOT / "docs" / "sqp.md").read_text(encoding="utf-8")
+
+
+def test_sqp_doc_python_block_runs_as_written():
+    (block,) = re.findall(r"^```python\n(.*?)^```", SQP_DOC, flags=re.S | re.M)
+    exec(compile(block, "docs/sqp.md python block", "exec"), {"__name__": "sqp_doc_block"})
+
+
+def test_sqp_doc_sweep_spec_loads(tmp_path):
+    from rusttraj.benchmark.spec import load_spec
+
+    (block,) = re.findall(r"^```toml\n(.*?)^```", SQP_DOC, flags=re.S | re.M)
+    path = tmp_path / "sweep.toml"
+    path.write_text(block, encoding="utf-8")
+    (experiment,) = load_spec(path).experiments
+    assert experiment.options == {"sqp": {"globalization": "filter"}}
+    assert experiment.nodes == tuple(range(10, 201, 10))
+
+
 def _sources():
     for sub in ("python", "crates", "tests", "docs"):
         for path in (ROOT / sub).rglob("*"):

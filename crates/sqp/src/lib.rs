@@ -8,7 +8,8 @@
 //!   the Clarabel problem is built once and updated in place every iteration;
 //! - a funnel line search with second-order correction and a restoration phase (proximal
 //!   elastic QPs minimising the l1 violation) when the linearised constraints are
-//!   infeasible, or an l1 exact-penalty merit line search with an elastic QP;
+//!   infeasible; a filter line search sharing that restoration phase; or an l1
+//!   exact-penalty merit line search with an elastic QP;
 //! - IPOPT-style scaled KKT termination.
 //!
 //! ```no_run

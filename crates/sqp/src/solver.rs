@@ -10,6 +10,9 @@
 //!   Levenberg-Marquardt weight, until the violation has halved; a stationary point of the
 //!   violation ends the solve as infeasible. A phase started by huge multipliers of a
 //!   feasible QP keeps a small weight on the objective's gradient in its QPs.
+//! - Filter: the filter test decides (see `filter.rs`), down to the filter's smallest
+//!   useful step length; the funnel's restoration phase, entered in the same cases with
+//!   the current iterate added to the filter, ends only at a point the filter accepts.
 //! - Merit: the l1 penalty is updated and the merit function decides; an infeasible QP is
 //!   replaced by the elastic QP (Byrd-Nocedal-Waltz steering of its penalty).
 //!
