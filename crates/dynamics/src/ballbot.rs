@@ -7,6 +7,7 @@
 use crate::facts::{owned, ModelFacts};
 use crate::params::{define_parameters, ParamError, Parameters};
 use crate::scalar::Scalar;
+use crate::trace::LazyHessian;
 
 define_parameters! {
     /// Physical parameters of the ballbot (docs/ballbot.md section 2). Provenance: masses, ball
@@ -47,9 +48,9 @@ pub const BALLBOT_INPUTS: &[&str] = &["tau1", "tau2", "tau3"];
 /// The ballbot model. Construct with [`Ballbot::default`] or [`Ballbot::new`].
 #[derive(Debug, Clone)]
 pub struct Ballbot {
-    /// The physical parameters.
-    pub params: BallbotParams,
+    params: BallbotParams,
     derived: Derived,
+    hessian_tape: LazyHessian,
 }
 
 /// Constants derived from the parameters (docs/ballbot.md section 2, "Derived constants").
@@ -120,7 +121,14 @@ impl Ballbot {
         Ballbot {
             derived: Derived::new(&params),
             params,
+            hessian_tape: LazyHessian::default(),
         }
+    }
+
+    /// The physical parameters (fixed at construction: the derivative tapes are traced
+    /// with them).
+    pub fn params(&self) -> &BallbotParams {
+        &self.params
     }
 
     /// A ballbot with the default parameters except the named overrides.
@@ -354,8 +362,8 @@ fn solve_sym3<D: Scalar>(m: &[[D; 3]; 3], rhs: &[D; 3]) -> [D; 3] {
 // f depends on every state but the ball angles (6, 8) and on all inputs. It is nonlinear
 // only in the torso angles (0, 2, 4), the torso rates (1, 3, 5: quadratic, with
 // angle-dependent coefficients) and the inputs, which enter through the angle-dependent
-// input matrix only (control-affine). Hence the Hessian blocks angles x angles,
-// rates x rates and angles x (rates, inputs); rates x inputs and inputs x inputs are zero.
+// input matrix only (control-affine): the traced Hessian has the blocks angles x angles,
+// rates x rates and angles x (rates, inputs), and no rates x inputs or inputs x inputs.
 // The Jacobian's two column groups: the torso angles and rates, which every term depends
 // on, and the rest (the ball rates 7, 9 enter only the kinematic rows; the inputs only the
 // input forces); the two narrow passes cost less than one over all 11 (crates/dynamics
@@ -365,8 +373,6 @@ crate::impl_dynamics_by_autodiff!(
     nx = 10,
     nu = 3,
     jac_groups = [[0, 1, 2, 3, 4, 5](6), [7, 9, 10, 11, 12](5)],
-    hess_sym = [[0, 2, 4](3), [1, 3, 5](3)],
-    hess_cross = [[0, 2, 4](3) x [1, 3, 5, 10, 11, 12](6)],
     name = "ballbot",
     states = BALLBOT_STATES,
     inputs = BALLBOT_INPUTS

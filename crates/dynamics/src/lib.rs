@@ -3,9 +3,10 @@
 //! Every model implements [`Dynamics`]: the continuous dynamics `xdot = f(x, u)`, its
 //! Jacobian `[df/dx | df/du]`, and the Hessian of `lam . f(x, u)` with respect to
 //! `z = (x, u)` that a Lagrangian Hessian needs. The models write `f` once, generic over
-//! the scalar type ([`Scalar`]); the derivatives come from forward-mode automatic
+//! the scalar type ([`Scalar`]); the Jacobians come from forward-mode automatic
 //! differentiation in packed dual numbers ([`packed`]), seeded only on the variables each
-//! model actually depends on (see [`autodiff`]), and are tested against num-dual's.
+//! model actually depends on (see [`autodiff`]), the Hessians from a tape traced once from
+//! `f` ([`trace`]); both are tested against num-dual's.
 //!
 //! Built-in models: [`Ballbot`] (docs/ballbot.md) and [`Quadrotor`] (docs/quadrotor.md).
 //! User models are [`TapeModel`]s: expression tapes (see [`tape`]) for `f`, its sparse
@@ -20,6 +21,7 @@ mod quadrotor;
 mod scalar;
 pub mod tape;
 mod tape_model;
+pub mod trace;
 
 pub use ballbot::{Ballbot, BallbotParams};
 pub use facts::ModelFacts;

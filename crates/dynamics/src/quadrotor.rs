@@ -3,6 +3,7 @@
 use crate::facts::{owned, ModelFacts};
 use crate::params::{define_parameters, ParamError, Parameters};
 use crate::scalar::Scalar;
+use crate::trace::LazyHessian;
 
 define_parameters! {
     /// Physical parameters of the quadrotor (docs/quadrotor.md section 2). Provenance: mass,
@@ -38,14 +39,23 @@ pub const QUADROTOR_INPUTS: &[&str] = &["F1", "F2", "F3", "F4"];
 /// The quadrotor model.
 #[derive(Debug, Clone, Default)]
 pub struct Quadrotor {
-    /// The physical parameters.
-    pub params: QuadrotorParams,
+    params: QuadrotorParams,
+    hessian_tape: LazyHessian,
 }
 
 impl Quadrotor {
     /// A quadrotor with the given parameters.
     pub fn new(params: QuadrotorParams) -> Self {
-        Quadrotor { params }
+        Quadrotor {
+            params,
+            hessian_tape: LazyHessian::default(),
+        }
+    }
+
+    /// The physical parameters (fixed at construction: the derivative tapes are traced
+    /// with them).
+    pub fn params(&self) -> &QuadrotorParams {
+        &self.params
     }
 
     /// A quadrotor with the default parameters except the named overrides.
@@ -115,16 +125,15 @@ impl Quadrotor {
 // f depends on everything but the position (0..3); it is nonlinear in the attitude
 // (3..6), the body rates (9..12: products with each other and with the attitude) and the
 // thrusts (12..16, through products with the attitude only: control-affine); the
-// velocities enter linearly. Hence the Hessian blocks attitude x attitude, rates x rates
-// and attitude x (rates, thrusts); rates x thrusts and thrusts x thrusts are zero. The
+// velocities enter linearly. Hence the traced Hessian has the blocks attitude x attitude,
+// rates x rates and attitude x (rates, thrusts); rates x thrusts and thrusts x thrusts
+// are zero. The
 // Jacobian is one column group: the terms are cheap, and a split measured slower.
 crate::impl_dynamics_by_autodiff!(
     Quadrotor,
     nx = 12,
     nu = 4,
     jac_groups = [[3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15](13)],
-    hess_sym = [[3, 4, 5](3), [9, 10, 11](3)],
-    hess_cross = [[3, 4, 5](3) x [9, 10, 11, 12, 13, 14, 15](7)],
     name = "quadrotor",
     states = QUADROTOR_STATES,
     inputs = QUADROTOR_INPUTS

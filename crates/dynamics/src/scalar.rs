@@ -5,7 +5,7 @@
 //! num-dual's dual numbers, which stay the reference the packed derivatives are tested
 //! against.
 
-use num_dual::{Dual2SVec64, DualNum, DualSVec64, HyperDualSVec64};
+use num_dual::{Dual2SVec64, DualNum, DualSVec64};
 use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub, SubAssign};
 
 /// A real number or a (generalised) dual number over `f64`: the operations a model's
@@ -70,4 +70,3 @@ macro_rules! scalar_by_dual_num {
 
 scalar_by_dual_num!(DualSVec64<N>, N);
 scalar_by_dual_num!(Dual2SVec64<N>, N);
-scalar_by_dual_num!(HyperDualSVec64<M, N>, M, N);

@@ -100,16 +100,16 @@ macro_rules! operations {
             }
         }
 
-        /// Runs `code` on `LANES` points at once (register `r` of lane `l` is `w[r][l]`),
+        /// Runs `code` on `L` points at once (register `r` of lane `l` is `w[r][l]`),
         /// lane `l` reading and writing point `points[l]`.
         #[inline]
-        fn run_lanes(
+        fn run_lanes<const L: usize>(
             code: &[Instr],
-            w: &mut [[f64; LANES]],
+            w: &mut [[f64; L]],
             args: &[Strided<'_>],
             outs: &mut [&mut [f64]],
             out_sizes: &[usize],
-            points: [usize; LANES],
+            points: [usize; L],
         ) {
             for ins in code {
                 match *ins {
@@ -121,11 +121,11 @@ macro_rules! operations {
                     }
                     Instr::Output { r, out, idx } => {
                         let (o, size) = (&mut outs[out as usize], out_sizes[out as usize]);
-                        for l in 0..LANES {
+                        for l in 0..L {
                             o[points[l] * size + idx as usize] = w[r as usize][l];
                         }
                     }
-                    Instr::Const { r, value } => w[r as usize] = [value; LANES],
+                    Instr::Const { r, value } => w[r as usize] = [value; L],
                     $(Instr::$un { r, a } => {
                         let v = w[a as usize];
                         w[r as usize] = std::array::from_fn(|l| {
@@ -147,8 +147,13 @@ macro_rules! operations {
 }
 
 /// Points evaluated together by [`Tape::eval_many`]: one instruction dispatch serves them
-/// all, and the arithmetic of the lanes vectorises.
-pub const LANES: usize = 4;
+/// all, and the arithmetic of the lanes vectorises. Dispatch dominates an instruction's
+/// cost up to about 16 lanes (a 4270-instruction Hessian tape: 4.0 µs a point at 4 lanes,
+/// 2.6 at 8, 1.7 at 16, 1.4 at 32).
+pub const LANES: usize = 16;
+
+/// The lanes of the last, partial groups of points (fewer repeated points).
+const TAIL_LANES: usize = 4;
 
 /// One argument of [`Tape::eval_many`] for every point: point `p`'s vector starts at
 /// `data[offset + p * stride]` (`stride = 0`: the same vector for every point).
@@ -227,8 +232,9 @@ thread_local! {
     /// The register file, shared by every tape evaluated on this thread (grown on demand,
     /// so evaluations allocate nothing once it is large enough).
     static REGISTERS: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
-    /// The register file of [`Tape::eval_many`], `LANES` values per register.
-    static LANE_REGISTERS: RefCell<Vec<[f64; LANES]>> = const { RefCell::new(Vec::new()) };
+    /// The register file of [`Tape::eval_many`], `LANES` values per register (read as
+    /// `TAIL_LANES` values per register for the last points).
+    static LANE_REGISTERS: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
 }
 
 /// A checked tape with its argument and output sizes.
@@ -401,13 +407,20 @@ impl Tape {
             );
         }
         LANE_REGISTERS.with_borrow_mut(|w| {
-            if w.len() < self.registers {
-                w.resize(self.registers, [0.0; LANES]);
+            if w.len() < self.registers * LANES {
+                w.resize(self.registers * LANES, 0.0);
             }
-            for p0 in (0..count).step_by(LANES) {
-                // Lanes past the last point repeat it (and rewrite its identical outputs).
+            let wide = count - count % LANES;
+            let (regs, _) = w.as_chunks_mut::<LANES>();
+            for p0 in (0..wide).step_by(LANES) {
+                let points = std::array::from_fn(|l| p0 + l);
+                run_lanes(&self.code, regs, args, outs, &self.outputs, points);
+            }
+            // Lanes past the last point repeat it (and rewrite its identical outputs).
+            let (regs, _) = w.as_chunks_mut::<TAIL_LANES>();
+            for p0 in (wide..count).step_by(TAIL_LANES) {
                 let points = std::array::from_fn(|l| (p0 + l).min(count - 1));
-                run_lanes(&self.code, w, args, outs, &self.outputs, points);
+                run_lanes(&self.code, regs, args, outs, &self.outputs, points);
             }
         });
     }

@@ -110,7 +110,7 @@ fn jacobians_and_hessians_match_finite_differences() {
 }
 
 /// The Hessian of `lam . f` from one plain `Dual2SVec64` seeded on all of `z`
-/// (row-major `nz x nz`, not symmetrised): the reference for the block assembly.
+/// (row-major `nz x nz`, not symmetrised): the reference for the traced Hessian tapes.
 fn dense_hessian<const NZ: usize>(
     eval: impl FnOnce(&[Dual2SVec64<NZ>], &[Dual2SVec64<NZ>], &mut [Dual2SVec64<NZ>]),
     nx: usize,
@@ -146,7 +146,7 @@ fn assert_matches_dense(model: &dyn Dynamics, z: &[f64], lam: &[f64], dense: &[f
             let (got, want) = (hess[i * nz + j], dense[i * nz + j]);
             assert!(
                 (got - want).abs() <= 1e-12 * want.abs().max(1.0),
-                "{}: d2/dz{i}dz{j}: blocks {got:e}, dense {want:e}",
+                "{}: d2/dz{i}dz{j}: traced {got:e}, dense {want:e}",
                 model.name()
             );
         }
@@ -154,17 +154,53 @@ fn assert_matches_dense(model: &dyn Dynamics, z: &[f64], lam: &[f64], dense: &[f
 }
 
 #[test]
-fn block_hessians_equal_the_dense_dual2_hessian() {
+fn traced_hessians_equal_the_dense_dual2_hessian() {
     let mut rng = Lcg(2024);
-    let ballbot = Ballbot::default();
-    for (z, lam) in random_points(&ballbot, &mut rng, 20) {
-        let dense = dense_hessian::<13>(|x, u, out| ballbot.eval(x, u, out), 10, &z, &lam);
-        assert_matches_dense(&ballbot, &z, &lam, &dense);
+    // Other parameters give other tapes: the trace takes each model's own.
+    let heavy = [("m_t", 25.0), ("l", 0.23), ("I_zz", 0.3)];
+    for ballbot in [Ballbot::default(), Ballbot::with_overrides(&heavy).unwrap()] {
+        for (z, lam) in random_points(&ballbot, &mut rng, 20) {
+            let dense = dense_hessian::<13>(|x, u, out| ballbot.eval(x, u, out), 10, &z, &lam);
+            assert_matches_dense(&ballbot, &z, &lam, &dense);
+        }
     }
-    let quadrotor = Quadrotor::default();
-    for (z, lam) in random_points(&quadrotor, &mut rng, 20) {
-        let dense = dense_hessian::<16>(|x, u, out| quadrotor.eval(x, u, out), 12, &z, &lam);
-        assert_matches_dense(&quadrotor, &z, &lam, &dense);
+    let light = [("m", 0.4), ("Izz", 5e-4)];
+    for quadrotor in [
+        Quadrotor::default(),
+        Quadrotor::with_overrides(&light).unwrap(),
+    ] {
+        for (z, lam) in random_points(&quadrotor, &mut rng, 20) {
+            let dense = dense_hessian::<16>(|x, u, out| quadrotor.eval(x, u, out), 12, &z, &lam);
+            assert_matches_dense(&quadrotor, &z, &lam, &dense);
+        }
+    }
+}
+
+/// `hessian_many` runs the tape on groups of points (full groups and a shorter last one):
+/// every point's block must equal its own `hessian`, bit for bit.
+#[test]
+fn hessians_of_many_points_equal_single_points() {
+    let mut rng = Lcg(99);
+    let models: [Box<dyn Dynamics>; 2] =
+        [Box::new(Ballbot::default()), Box::new(Quadrotor::default())];
+    for model in &models {
+        let (nx, nz) = (model.nx(), model.nz());
+        for count in [1, 5, 16, 37] {
+            let points = random_points(model.as_ref(), &mut rng, count);
+            let zs: Vec<f64> = points.iter().flat_map(|(z, _)| z.clone()).collect();
+            let lams: Vec<f64> = points.iter().flat_map(|(_, l)| l.clone()).collect();
+            let mut many = vec![f64::NAN; count * nz * nz];
+            model.hessian_many(&zs, &lams, &mut many);
+            for (p, (z, lam)) in points.iter().enumerate() {
+                let mut one = vec![f64::NAN; nz * nz];
+                model.hessian(&z[..nx], &z[nx..], lam, &mut one);
+                assert_eq!(
+                    &many[p * nz * nz..(p + 1) * nz * nz],
+                    &one[..],
+                    "{count} points"
+                );
+            }
+        }
     }
 }
 

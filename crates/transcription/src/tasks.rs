@@ -43,7 +43,7 @@ pub fn ballbot(model: Ballbot, name: &str) -> Result<Problem, ProblemError> {
     } else {
         (None, None)
     };
-    let clearance = model.params.r_b;
+    let clearance = model.params().r_b;
     let mut x_goal = vec![0.0; 10];
     x_goal[6] = 8.0;
     x_goal[8] = 24.0;
@@ -70,7 +70,7 @@ pub fn quadrotor(model: Quadrotor, name: &str) -> Result<Problem, ProblemError> 
     if name != "cylinder" {
         return Err(unknown(name, QUADROTOR_TASKS));
     }
-    let f_max = model.params.F_max;
+    let f_max = model.params().F_max;
     let nx = model.nx();
     let mut x_goal = vec![0.0; nx];
     x_goal[..3].copy_from_slice(&[5.0, 5.0, 5.0]);

@@ -1,0 +1,627 @@
+//! Exact second derivatives of a model's generic `eval` as a [`Tape`], by tracing `eval`
+//! once into an expression graph and differentiating the graph symbolically.
+//!
+//! [`Traced`] is a [`Scalar`] whose operations record nodes of a graph (with constant
+//! folding, algebraic identities such as `x * 0 = 0`, and common-subexpression merging),
+//! so one call of `eval` gives `f` as a graph over the inputs `(x, u)`. The Hessian of
+//! `lam . f` is then built forward-over-reverse: a reverse sweep gives the gradient of
+//! `lam . f` as graph nodes, and one forward sweep per input direction `j` differentiates
+//! those nodes along `z_j`. Zeros are structural (a node that does not depend on `z_j` has
+//! no tangent), so only the non-zero entries get code: for a control-affine model no
+//! `u x u` entry is ever formed. The lower triangle is computed and mirrored. The live
+//! part of the graph is emitted as a tape with reused registers, and the interpreter runs
+//! it on many points at once ([`Tape::eval_many`]).
+//!
+//! This replaces hyper-dual numbers, whose cost grows with the square of the seeded
+//! variables at every operation: here each operation of the gradient costs one tangent
+//! per direction it depends on. The model's parameters are constants of the traced graph.
+
+use crate::scalar::Scalar;
+use crate::tape::{Strided, Tape, OP_NAMES};
+use std::cell::RefCell;
+use std::collections::HashMap;
+use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub, SubAssign};
+use std::sync::OnceLock;
+
+/// One node of the expression graph; operands are node ids (always smaller than the
+/// node's own id, so ids are a topological order).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum Node {
+    /// Entry `idx` of argument `arg`.
+    Input(u32, u32),
+    /// A constant, by its bits.
+    Const(u64),
+    Neg(u32),
+    Sin(u32),
+    Cos(u32),
+    Inv(u32),
+    Add(u32, u32),
+    Sub(u32, u32),
+    Mul(u32, u32),
+    Div(u32, u32),
+}
+
+/// An expression graph with merged common subexpressions.
+#[derive(Debug, Default)]
+struct Graph {
+    nodes: Vec<Node>,
+    index: HashMap<Node, u32>,
+}
+
+impl Graph {
+    fn node(&mut self, n: Node) -> u32 {
+        if let Some(&id) = self.index.get(&n) {
+            return id;
+        }
+        let id = self.nodes.len() as u32;
+        self.nodes.push(n);
+        self.index.insert(n, id);
+        id
+    }
+
+    fn constant(&mut self, c: f64) -> u32 {
+        // One zero: -0.0 and 0.0 are the same constant for the identities below.
+        let c = if c == 0.0 { 0.0 } else { c };
+        self.node(Node::Const(c.to_bits()))
+    }
+
+    fn value(&self, a: u32) -> Option<f64> {
+        match self.nodes[a as usize] {
+            Node::Const(bits) => Some(f64::from_bits(bits)),
+            _ => None,
+        }
+    }
+
+    fn is(&self, a: u32, c: f64) -> bool {
+        self.value(a) == Some(c)
+    }
+
+    fn neg(&mut self, a: u32) -> u32 {
+        match self.nodes[a as usize] {
+            Node::Const(bits) => self.constant(-f64::from_bits(bits)),
+            Node::Neg(b) => b,
+            _ => self.node(Node::Neg(a)),
+        }
+    }
+
+    fn sin(&mut self, a: u32) -> u32 {
+        match self.value(a) {
+            Some(c) => self.constant(c.sin()),
+            None => self.node(Node::Sin(a)),
+        }
+    }
+
+    fn cos(&mut self, a: u32) -> u32 {
+        match self.value(a) {
+            Some(c) => self.constant(c.cos()),
+            None => self.node(Node::Cos(a)),
+        }
+    }
+
+    fn inv(&mut self, a: u32) -> u32 {
+        match self.value(a) {
+            Some(c) => self.constant(c.recip()),
+            None => self.node(Node::Inv(a)),
+        }
+    }
+
+    fn add(&mut self, a: u32, b: u32) -> u32 {
+        match (self.value(a), self.value(b)) {
+            (Some(x), Some(y)) => self.constant(x + y),
+            (Some(0.0), _) => b,
+            (_, Some(0.0)) => a,
+            _ => match (self.nodes[a as usize], self.nodes[b as usize]) {
+                (_, Node::Neg(nb)) => self.sub(a, nb),
+                (Node::Neg(na), _) => self.sub(b, na),
+                _ => self.node(Node::Add(a.min(b), a.max(b))),
+            },
+        }
+    }
+
+    fn sub(&mut self, a: u32, b: u32) -> u32 {
+        if a == b {
+            return self.constant(0.0);
+        }
+        match (self.value(a), self.value(b)) {
+            (Some(x), Some(y)) => self.constant(x - y),
+            (Some(0.0), _) => self.neg(b),
+            (_, Some(0.0)) => a,
+            _ => match self.nodes[b as usize] {
+                Node::Neg(nb) => self.add(a, nb),
+                _ => self.node(Node::Sub(a, b)),
+            },
+        }
+    }
+
+    fn mul(&mut self, a: u32, b: u32) -> u32 {
+        match (self.value(a), self.value(b)) {
+            (Some(x), Some(y)) => self.constant(x * y),
+            (Some(0.0), _) | (_, Some(0.0)) => self.constant(0.0),
+            (Some(1.0), _) => b,
+            (_, Some(1.0)) => a,
+            (Some(-1.0), _) => self.neg(b),
+            (_, Some(-1.0)) => self.neg(a),
+            _ => match (self.nodes[a as usize], self.nodes[b as usize]) {
+                // Signs move out of products, so -a * b and a * -b merge with a * b.
+                (Node::Neg(na), _) => {
+                    let p = self.mul(na, b);
+                    self.neg(p)
+                }
+                (_, Node::Neg(nb)) => {
+                    let p = self.mul(a, nb);
+                    self.neg(p)
+                }
+                _ => self.node(Node::Mul(a.min(b), a.max(b))),
+            },
+        }
+    }
+
+    fn div(&mut self, a: u32, b: u32) -> u32 {
+        match (self.value(a), self.value(b)) {
+            (Some(x), Some(y)) => self.constant(x / y),
+            (Some(0.0), _) => self.constant(0.0),
+            (_, Some(1.0)) => a,
+            // A division by a constant is a product with its reciprocal.
+            (_, Some(y)) => {
+                let r = self.constant(y.recip());
+                self.mul(a, r)
+            }
+            _ => self.node(Node::Div(a, b)),
+        }
+    }
+
+    /// `acc + term`, where `acc` may be absent (zero).
+    fn accumulate(&mut self, acc: Option<u32>, term: u32) -> Option<u32> {
+        Some(match acc {
+            Some(a) => self.add(a, term),
+            None => term,
+        })
+    }
+
+    /// The adjoints of every node for the output weights `seeds` (pairs of output node and
+    /// weight node): `adjoint[n]` is `d (sum w_i out_i) / d n`, absent where zero.
+    fn reverse(&mut self, seeds: &[(u32, u32)]) -> Vec<Option<u32>> {
+        let count = self.nodes.len();
+        let mut adj: Vec<Option<u32>> = vec![None; count];
+        for &(out, w) in seeds {
+            if self.value(out).is_none() {
+                adj[out as usize] = self.accumulate(adj[out as usize], w);
+            }
+        }
+        for n in (0..count).rev() {
+            let Some(g) = adj[n] else { continue };
+            let mut push = |graph: &mut Graph, target: u32, term: u32| {
+                adj[target as usize] = graph.accumulate(adj[target as usize], term);
+            };
+            match self.nodes[n] {
+                Node::Input(..) | Node::Const(_) => {}
+                Node::Neg(a) => {
+                    let t = self.neg(g);
+                    push(self, a, t);
+                }
+                Node::Sin(a) => {
+                    let c = self.cos(a);
+                    let t = self.mul(g, c);
+                    push(self, a, t);
+                }
+                Node::Cos(a) => {
+                    let s = self.sin(a);
+                    let t = self.mul(g, s);
+                    let t = self.neg(t);
+                    push(self, a, t);
+                }
+                Node::Inv(a) => {
+                    let r = n as u32;
+                    let r2 = self.mul(r, r);
+                    let t = self.mul(g, r2);
+                    let t = self.neg(t);
+                    push(self, a, t);
+                }
+                Node::Add(a, b) => {
+                    push(self, a, g);
+                    push(self, b, g);
+                }
+                Node::Sub(a, b) => {
+                    push(self, a, g);
+                    let t = self.neg(g);
+                    push(self, b, t);
+                }
+                Node::Mul(a, b) => {
+                    let ta = self.mul(g, b);
+                    push(self, a, ta);
+                    let tb = self.mul(g, a);
+                    push(self, b, tb);
+                }
+                Node::Div(a, b) => {
+                    // c = a / b: dc/da = 1 / b, dc/db = -c / b.
+                    let ta = self.div(g, b);
+                    push(self, a, ta);
+                    let q = self.div(n as u32, b);
+                    let tb = self.mul(g, q);
+                    let tb = self.neg(tb);
+                    push(self, b, tb);
+                }
+            }
+        }
+        adj
+    }
+
+    /// The derivatives of the nodes `0..count` along the input node `dir`: `tangent[n]` is
+    /// `d n / d dir`, absent where zero.
+    fn forward(&mut self, count: usize, dir: u32) -> Vec<Option<u32>> {
+        let mut tan: Vec<Option<u32>> = vec![None; count];
+        let one = self.constant(1.0);
+        tan[dir as usize] = Some(one);
+        for n in dir as usize + 1..count {
+            let t = |a: u32| tan[a as usize];
+            tan[n] = match self.nodes[n] {
+                Node::Input(..) | Node::Const(_) => None,
+                Node::Neg(a) => t(a).map(|ta| self.neg(ta)),
+                Node::Sin(a) => t(a).map(|ta| {
+                    let c = self.cos(a);
+                    self.mul(ta, c)
+                }),
+                Node::Cos(a) => t(a).map(|ta| {
+                    let s = self.sin(a);
+                    let p = self.mul(ta, s);
+                    self.neg(p)
+                }),
+                Node::Inv(a) => t(a).map(|ta| {
+                    let r = n as u32;
+                    let r2 = self.mul(r, r);
+                    let p = self.mul(ta, r2);
+                    self.neg(p)
+                }),
+                Node::Add(a, b) => match (t(a), t(b)) {
+                    (Some(x), Some(y)) => Some(self.add(x, y)),
+                    (x, y) => x.or(y),
+                },
+                Node::Sub(a, b) => match (t(a), t(b)) {
+                    (Some(x), Some(y)) => Some(self.sub(x, y)),
+                    (x, None) => x,
+                    (None, Some(y)) => Some(self.neg(y)),
+                },
+                Node::Mul(a, b) => {
+                    let ta = t(a).map(|x| self.mul(x, b));
+                    let tb = t(b).map(|y| self.mul(a, y));
+                    match (ta, tb) {
+                        (Some(x), Some(y)) => Some(self.add(x, y)),
+                        (x, y) => x.or(y),
+                    }
+                }
+                Node::Div(a, b) => {
+                    // c = a / b: dc = (da - c db) / b.
+                    let cb = t(b).map(|y| self.mul(n as u32, y));
+                    let num = match (t(a), cb) {
+                        (Some(x), Some(y)) => Some(self.sub(x, y)),
+                        (x, None) => x,
+                        (None, Some(y)) => Some(self.neg(y)),
+                    };
+                    num.map(|x| self.div(x, b))
+                }
+            };
+        }
+        tan
+    }
+
+    /// Emits the nodes that `outputs` (triples: output number, entry, node) need as a tape
+    /// with arguments of sizes `inputs` and outputs of sizes `out_sizes`.
+    fn emit(&self, outputs: &[(u32, u32, u32)], inputs: &[usize], out_sizes: &[usize]) -> Tape {
+        let count = self.nodes.len();
+        let operands = |n: usize| -> [Option<u32>; 2] {
+            match self.nodes[n] {
+                Node::Input(..) | Node::Const(_) => [None, None],
+                Node::Neg(a) | Node::Sin(a) | Node::Cos(a) | Node::Inv(a) => [Some(a), None],
+                Node::Add(a, b) | Node::Sub(a, b) | Node::Mul(a, b) | Node::Div(a, b) => {
+                    [Some(a), Some(b)]
+                }
+            }
+        };
+        let mut live = vec![false; count];
+        let mut outs_of: Vec<Vec<(u32, u32)>> = vec![Vec::new(); count];
+        for &(o, idx, n) in outputs {
+            live[n as usize] = true;
+            outs_of[n as usize].push((o, idx));
+        }
+        let mut last_use = vec![0usize; count];
+        for n in (0..count).rev() {
+            if live[n] {
+                for a in operands(n).into_iter().flatten() {
+                    live[a as usize] = true;
+                    last_use[a as usize] = last_use[a as usize].max(n);
+                }
+            }
+        }
+        let code = |name: &str| OP_NAMES.iter().position(|&op| op == name).unwrap() as i64;
+        let mut reg = vec![u32::MAX; count];
+        let mut free: Vec<u32> = Vec::new();
+        let mut registers = 0u32;
+        let (mut raw, mut constants) = (Vec::new(), Vec::new());
+        for n in (0..count).filter(|&n| live[n]) {
+            let ops = operands(n);
+            let r_of = |a: Option<u32>| a.map_or(0, |a| reg[a as usize] as i64);
+            let (ra, rb) = (r_of(ops[0]), r_of(ops[1]));
+            // Operands whose last use is this node free their registers first: the
+            // interpreter reads operands before it writes the result.
+            let second = if ops[1] == ops[0] { None } else { ops[1] };
+            for a in [ops[0], second].into_iter().flatten() {
+                if last_use[a as usize] == n {
+                    free.push(reg[a as usize]);
+                }
+            }
+            let r = free.pop().unwrap_or_else(|| {
+                registers += 1;
+                registers - 1
+            });
+            reg[n] = r;
+            let (op, a, b, c) = match self.nodes[n] {
+                Node::Input(arg, idx) => ("input", arg as i64, idx as i64, 0.0),
+                Node::Const(bits) => ("const", 0, 0, f64::from_bits(bits)),
+                Node::Neg(_) => ("neg", ra, 0, 0.0),
+                Node::Sin(_) => ("sin", ra, 0, 0.0),
+                Node::Cos(_) => ("cos", ra, 0, 0.0),
+                Node::Inv(_) => ("inv", ra, 0, 0.0),
+                Node::Add(..) => ("add", ra, rb, 0.0),
+                Node::Sub(..) => ("sub", ra, rb, 0.0),
+                Node::Mul(..) => ("mul", ra, rb, 0.0),
+                Node::Div(..) => ("div", ra, rb, 0.0),
+            };
+            raw.push([code(op), r as i64, a, b]);
+            constants.push(c);
+            for &(o, idx) in &outs_of[n] {
+                raw.push([code("output"), r as i64, o as i64, idx as i64]);
+                constants.push(0.0);
+            }
+            if last_use[n] == 0 {
+                free.push(r);
+            }
+        }
+        Tape::new(&raw, &constants, registers as usize, inputs, out_sizes)
+            .expect("emitted tapes index their own registers and arguments")
+    }
+}
+
+thread_local! {
+    /// The graph that [`Traced`] operations record into, while [`trace`] runs.
+    static GRAPH: RefCell<Graph> = RefCell::new(Graph::default());
+}
+
+fn record(op: impl FnOnce(&mut Graph) -> u32) -> Traced {
+    Traced(GRAPH.with_borrow_mut(op))
+}
+
+/// A scalar that records the operations done on it (a node of the graph being traced).
+#[derive(Debug, Clone, Copy)]
+pub struct Traced(u32);
+
+impl From<f64> for Traced {
+    fn from(c: f64) -> Self {
+        record(|g| g.constant(c))
+    }
+}
+
+macro_rules! traced_binary {
+    ($tr:ident, $f:ident, $method:ident) => {
+        impl $tr for Traced {
+            type Output = Traced;
+            fn $f(self, b: Traced) -> Traced {
+                record(|g| g.$method(self.0, b.0))
+            }
+        }
+        impl $tr<f64> for Traced {
+            type Output = Traced;
+            fn $f(self, b: f64) -> Traced {
+                record(|g| {
+                    let c = g.constant(b);
+                    g.$method(self.0, c)
+                })
+            }
+        }
+    };
+}
+
+traced_binary!(Add, add, add);
+traced_binary!(Sub, sub, sub);
+traced_binary!(Mul, mul, mul);
+traced_binary!(Div, div, div);
+
+impl Neg for Traced {
+    type Output = Traced;
+    fn neg(self) -> Traced {
+        record(|g| g.neg(self.0))
+    }
+}
+
+impl AddAssign for Traced {
+    fn add_assign(&mut self, b: Traced) {
+        *self = *self + b;
+    }
+}
+
+impl SubAssign for Traced {
+    fn sub_assign(&mut self, b: Traced) {
+        *self = *self - b;
+    }
+}
+
+impl Scalar for Traced {
+    fn sin_cos(self) -> (Self, Self) {
+        (record(|g| g.sin(self.0)), record(|g| g.cos(self.0)))
+    }
+    fn recip(self) -> Self {
+        record(|g| g.inv(self.0))
+    }
+    /// The value of a constant; NaN for anything that depends on the inputs (a traced
+    /// `eval` must not branch on values).
+    fn re(&self) -> f64 {
+        GRAPH.with_borrow(|g| g.value(self.0).unwrap_or(f64::NAN))
+    }
+}
+
+/// The Hessian of `lam . f(x, u)` in `z = (x, u)` as a tape, and its structural pattern.
+#[derive(Debug, Clone)]
+pub struct HessianTape {
+    /// Arguments `(x, u, lam)`, output the `nz x nz` row-major Hessian (both triangles of
+    /// the structural entries; the others are not written).
+    pub tape: Tape,
+    /// `true` at the structural entries (row-major, `nz x nz`, symmetric).
+    pub pattern: Vec<bool>,
+}
+
+impl HessianTape {
+    /// `hess` (`nz x nz`, row-major) = the Hessian of `lam . f` at `(x, u)`.
+    pub fn eval(&self, x: &[f64], u: &[f64], lam: &[f64], hess: &mut [f64]) {
+        let [nx, nu, _] = self.sizes();
+        let hess = &mut hess[..(nx + nu) * (nx + nu)];
+        hess.iter_mut().for_each(|v| *v = 0.0);
+        self.tape.eval(&[x, u, lam], &mut [hess]);
+    }
+
+    /// The Hessians at every point of `zs` (rows `z = (x, u)`) with the multiplier rows
+    /// `lams` (`nx` each), one `nz x nz` block per point into `hess`.
+    pub fn eval_many(&self, zs: &[f64], lams: &[f64], hess: &mut [f64]) {
+        let [nx, nu, _] = self.sizes();
+        let nz = nx + nu;
+        let count = zs.len() / nz;
+        let hess = &mut hess[..count * nz * nz];
+        hess.iter_mut().for_each(|v| *v = 0.0);
+        let arg = |data, offset, stride| Strided {
+            data,
+            offset,
+            stride,
+        };
+        let args = [arg(zs, 0, nz), arg(zs, nx, nz), arg(lams, 0, nx)];
+        self.tape.eval_many(count, &args, &mut [hess]);
+    }
+
+    fn sizes(&self) -> [usize; 3] {
+        let s = self.tape.inputs();
+        [s[0], s[1], s[2]]
+    }
+}
+
+/// A model's Hessian tape, traced on first use (a model built for `f` alone never pays
+/// for the trace).
+#[derive(Debug, Clone, Default)]
+pub struct LazyHessian(OnceLock<HessianTape>);
+
+impl LazyHessian {
+    /// The tape of `eval` (see [`hessian_tape`]), traced on the first call.
+    pub fn get(
+        &self,
+        nx: usize,
+        nu: usize,
+        eval: impl FnOnce(&[Traced], &[Traced], &mut [Traced]),
+    ) -> &HessianTape {
+        self.0.get_or_init(|| hessian_tape(nx, nu, eval))
+    }
+}
+
+/// `eval` traced once: the graph, the input nodes `z = (x, u)` and the output nodes `f`.
+struct Trace {
+    graph: Graph,
+    z: Vec<u32>,
+    f: Vec<u32>,
+}
+
+impl Trace {
+    fn new(nx: usize, nu: usize, eval: impl FnOnce(&[Traced], &[Traced], &mut [Traced])) -> Self {
+        GRAPH.set(Graph::default());
+        let inputs = |arg: u32, n: usize| -> Vec<Traced> {
+            (0..n as u32)
+                .map(|i| record(|g| g.node(Node::Input(arg, i))))
+                .collect()
+        };
+        let (x, u) = (inputs(0, nx), inputs(1, nu));
+        let mut out = vec![Traced::from(0.0); nx];
+        eval(&x, &u, &mut out);
+        Trace {
+            graph: GRAPH.take(),
+            z: x.iter().chain(&u).map(|t| t.0).collect(),
+            f: out.iter().map(|t| t.0).collect(),
+        }
+    }
+}
+
+/// Traces `eval` (a model's `f` over `nx` states and `nu` inputs) once and builds the
+/// Hessian tape of `lam . f`.
+pub fn hessian_tape(
+    nx: usize,
+    nu: usize,
+    eval: impl FnOnce(&[Traced], &[Traced], &mut [Traced]),
+) -> HessianTape {
+    let nz = nx + nu;
+    let Trace { mut graph, z, f } = Trace::new(nx, nu, eval);
+    let seeds: Vec<(u32, u32)> = (0..nx as u32)
+        .map(|i| (f[i as usize], graph.node(Node::Input(2, i))))
+        .collect();
+    let adjoint = graph.reverse(&seeds);
+    let count = graph.nodes.len();
+    let mut outputs = Vec::new();
+    let mut pattern = vec![false; nz * nz];
+    for (j, &dir) in z.iter().enumerate() {
+        let tangent = graph.forward(count, dir);
+        for (i, &zi) in z.iter().enumerate().skip(j) {
+            let entry = adjoint[zi as usize].and_then(|g| tangent[g as usize]);
+            if let Some(h) = entry.filter(|&h| !graph.is(h, 0.0)) {
+                for e in [i * nz + j, j * nz + i] {
+                    if !pattern[e] {
+                        pattern[e] = true;
+                        outputs.push((0, e as u32, h));
+                    }
+                }
+            }
+        }
+    }
+    let tape = graph.emit(&outputs, &[nx, nu, nx], &[nz * nz]);
+    HessianTape { tape, pattern }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::hessian_tape;
+    use crate::scalar::Scalar;
+    use nalgebra::{Const, U1};
+    use num_dual::{Derivative, Dual2SVec64};
+
+    /// Every operation of `Scalar`, `nx = 2`, `nu = 1`: control-affine in `u`.
+    fn toy<D: Scalar>(x: &[D], u: &[D], out: &mut [D]) {
+        let (s, c) = x[0].sin_cos();
+        out[0] = x[0] * x[0] * x[1] + s * u[0] - (x[1] + 2.5).recip() / 3.0;
+        out[1] = -(x[1] * x[1] * x[1]) + c * u[0] / (x[0] * x[0] + 1.0) - x[1] * 0.0;
+    }
+
+    #[test]
+    fn hessian_tape_equals_num_dual_and_skips_zero_entries() {
+        let ht = hessian_tape(2, 1, toy);
+        // u x u is structurally zero (affine in u), and so is x1 x u (u multiplies
+        // functions of x0 only); everything else is not.
+        let want_pattern = [true, true, true, true, true, false, true, false, false];
+        assert_eq!(ht.pattern, want_pattern);
+        for (z, lam) in [
+            ([0.3, -0.7, 1.9], [0.6, -1.3]),
+            ([-1.1, 0.4, -0.2], [2.0, 0.5]),
+        ] {
+            let mut zd: [Dual2SVec64<3>; 3] = std::array::from_fn(|i| Dual2SVec64::from_re(z[i]));
+            for (k, zk) in zd.iter_mut().enumerate() {
+                zk.v1 = Derivative::derivative_generic(U1, Const::<3>, k);
+            }
+            let mut fz = [Dual2SVec64::<3>::from_re(0.0); 2];
+            toy(&zd[..2], &zd[2..], &mut fz);
+            let mut hess = [f64::NAN; 9];
+            ht.eval(&z[..2], &z[2..], &lam, &mut hess);
+            for i in 0..3 {
+                for j in 0..3 {
+                    let want: f64 = (0..2)
+                        .map(|r| lam[r] * fz[r].v2.unwrap_generic(Const::<3>, Const::<3>)[(i, j)])
+                        .sum();
+                    let got = hess[i * 3 + j];
+                    assert!(
+                        (got - want).abs() <= 1e-14 * want.abs().max(1.0),
+                        "{i} {j}: {got} {want}"
+                    );
+                }
+            }
+        }
+    }
+}
