@@ -412,9 +412,33 @@ impl Transcription {
             .flat_map(|i| (0..=i).map(move |j| (i, j)))
             .filter(|&(i, j)| {
                 let e = i * nz + j;
-                i == j || model_pattern[e] || running[e] || path[e]
+                (i == j && self.node_diagonal(i)) || model_pattern[e] || running[e] || path[e]
             })
             .collect()
+    }
+
+    /// Whether the cost or an obstacle puts a term on node variable `i`'s diagonal.
+    fn node_diagonal(&self, i: usize) -> bool {
+        let on_obstacles = !self.problem.obstacles.is_empty()
+            && self
+                .problem
+                .model
+                .planar_position()
+                .is_some_and(|p| p.iter().any(|&(k, _)| k == i));
+        self.cost_weight(i) != 0.0 || on_obstacles
+    }
+
+    /// Whether an interval's `dT` row has a structural entry at local variable `l`
+    /// (either node's `z`): `d/dz (dT (alpha psi(z) - sigma' f(z)))` vanishes where `f`
+    /// does not depend on the variable and the cost has no term in it (the ballbot's ball
+    /// angles, the quadrotor's position).
+    fn dt_couples(&self, l: usize, jac_pattern: &[bool]) -> bool {
+        let (nx, nz) = (self.nx, self.nz);
+        let q = l % nz;
+        l == 2 * nz
+            || self.cost_weight(q) != 0.0
+            || self.problem.terms.running_cost.is_some()
+            || (0..nx).any(|i| jac_pattern[i * nz + q])
     }
 
     /// Lower-triangle entries `(i, j)` of an interval's Hessian block (`W x W`).
@@ -430,13 +454,27 @@ impl Transcription {
                 let hc: Vec<bool> = (0..nz * w)
                     .map(|e| (0..nz).any(|q| hg[(e / w) * nz + q] && c[q * w + e % w]))
                     .collect();
+                let jp = self.problem.model.jacobian_pattern();
                 (0..w)
                     .flat_map(|i| (0..=i).map(move |j| (i, j)))
-                    .filter(|&(i, j)| i == w - 1 || (0..nz).any(|q| c[q * w + i] && hc[q * w + j]))
+                    .filter(|&(i, j)| {
+                        (i == w - 1 && self.dt_couples(j, &jp))
+                            || (0..nz).any(|q| c[q * w + i] && hc[q * w + j])
+                    })
                     .collect()
             }
-            Scheme::Trapezoidal => (0..2 * nz).map(|j| (w - 1, j)).collect(),
-            Scheme::Euler => (0..nz).map(|j| (w - 1, j)).collect(),
+            Scheme::Trapezoidal | Scheme::Euler => {
+                let jp = self.problem.model.jacobian_pattern();
+                let ends = if self.scheme == Scheme::Euler {
+                    nz
+                } else {
+                    2 * nz
+                };
+                (0..ends)
+                    .filter(|&j| self.dt_couples(j, &jp))
+                    .map(|j| (w - 1, j))
+                    .collect()
+            }
         }
     }
 
@@ -559,6 +597,8 @@ impl Transcription {
             || self.problem.state_bounds.is_some() != problem.state_bounds.is_some()
             || self.problem.input_bounds.is_some() != problem.input_bounds.is_some()
             || self.fixed_goal != problem.fixed_goal()
+            || zeros(&self.problem.q_diag) != zeros(&problem.q_diag)
+            || zeros(&self.problem.r_diag) != zeros(&problem.r_diag)
             || !self.problem.terms.same_structure(&problem.terms)
         {
             return Ok(None);
@@ -795,6 +835,11 @@ impl Transcription {
             self.problem.r_diag[i - self.nx]
         }
     }
+}
+
+/// Which weights are zero (the Hessian patterns leave out their diagonal terms).
+fn zeros(weights: &[f64]) -> Vec<bool> {
+    weights.iter().map(|&w| w == 0.0).collect()
 }
 
 /// `max(a, b)`, but NaN if either is NaN (`f64::max` drops NaN).

@@ -349,6 +349,12 @@ fn with_problem_matches_a_new_transcription() {
     let mut other_model = base.clone();
     other_model.model = Arc::new(Ballbot::default());
     assert!(tr.with_problem(other_model).unwrap().is_none());
+    // A zero weight is left out of the Hessian pattern, so making it non-zero is another
+    // structure.
+    let mut weighted = base.clone();
+    assert_eq!(weighted.q_diag[6], 0.0);
+    weighted.q_diag[6] = 1.0;
+    assert!(tr.with_problem(weighted).unwrap().is_none());
     let mut free = base.clone();
     free.x_goal[0] = f64::NAN;
     assert!(tr.with_problem(free).unwrap().is_none());
