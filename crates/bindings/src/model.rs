@@ -331,15 +331,19 @@ impl Model {
         same_rows("lam", k, batch_rows("lam", &lam, nx)?)?;
         let (xs, us, ls) = (x.as_array(), u.as_array(), lam.as_array());
         let mut out = batch_zeros(k, nz * nz)?;
-        let mut xi = vec![0.0; nx];
-        let mut ui = vec![0.0; nu];
-        let mut li = vec![0.0; nx];
-        for (r, h) in out.chunks_exact_mut(nz * nz).enumerate() {
-            xi.iter_mut().zip(xs.row(r)).for_each(|(d, s)| *d = *s);
-            ui.iter_mut().zip(us.row(r)).for_each(|(d, s)| *d = *s);
-            li.iter_mut().zip(ls.row(r)).for_each(|(d, s)| *d = *s);
-            m.hessian(&xi, &ui, &li, h);
+        let mut zs = batch_zeros(k, nz)?;
+        let mut lams = batch_zeros(k, nx)?;
+        for (r, (z, l)) in zs
+            .chunks_exact_mut(nz)
+            .zip(lams.chunks_exact_mut(nx))
+            .enumerate()
+        {
+            z[..nx].iter_mut().zip(xs.row(r)).for_each(|(d, s)| *d = *s);
+            z[nx..].iter_mut().zip(us.row(r)).for_each(|(d, s)| *d = *s);
+            l.iter_mut().zip(ls.row(r)).for_each(|(d, s)| *d = *s);
         }
+        // One batched call: the models evaluate several points per instruction.
+        m.hessian_many(&zs, &lams, &mut out);
         Ok(shaped(out, (k, nz, nz))?.into_pyarray(py))
     }
 }
