@@ -221,6 +221,22 @@ def test_sqp_solves_two_obstacles_bounds_from_the_linear_guess(scheme):
     assert sqp.iterations <= 60
 
 
+def test_merit_sqp_solves_two_obstacles_bounds_from_the_linear_guess():
+    """The merit globalisation on the same start: its elastic QPs reach the largest penalty,
+    and huge multipliers leave a Hessian regularisation (1e19 measured) that shrinks every
+    elastic step to nothing, which looks like a stationary point of the violation. The
+    restoration phase checks that verdict with proximal-only QPs, restores, and the merit
+    line search then reaches IPOPT's minimum instead of ending as infeasible at J = 49."""
+    prob = rt.tasks.ballbot("two_obstacles_bounds")
+    kw = dict(scheme="trapezoidal", nodes=100, init="linear")
+    sqp = rt.solve(prob, solver="sqp", options={"globalization": "merit"}, **kw)
+    ipopt = rt.solve(prob, solver="ipopt", **kw)
+    assert sqp.success, sqp.status
+    assert passes(sqp) == passes(ipopt) == "RL"
+    assert sqp.objective == pytest.approx(ipopt.objective, rel=1e-5)
+    assert sqp.stats["dual_infeasibility"] <= 1e-6 and kkt_residual(sqp) <= 1e-5
+
+
 def test_warm_started_qps_reach_the_same_minimum_as_clarabel_alone():
     prob = rt.tasks.ballbot("one_obstacle")
     kw = dict(scheme="hermite_simpson", nodes=60, solver="sqp", init="linear")

@@ -45,8 +45,9 @@ const ELASTIC_SUFFICIENT_REDUCTION: f64 = 0.1;
 /// Growth factor of the elastic penalty.
 const ELASTIC_GROWTH: f64 = 10.0;
 /// With the largest penalty, an elastic step removing less than this fraction of the
-/// violation means the iterate is a stationary point of the violation: infeasible unless
-/// the step (driven by the objective and curvature) still decreases the merit function.
+/// violation means the iterate may be a stationary point of the violation: infeasible
+/// unless the step (driven by the objective and curvature) still decreases the merit
+/// function or the restoration phase finds a reduction (see `infeasible_verdict`).
 const INFEASIBLE_REDUCTION: f64 = 1e-6;
 /// Accepted steps at an infeasible stationary point of the violation (see
 /// [`INFEASIBLE_REDUCTION`]) that may pass without the violation falling by the fraction
@@ -515,7 +516,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                     };
                     return self.enter_restoration(weight);
                 }
-                Direction::Infeasible => return Err(Status::Infeasible),
+                Direction::Infeasible => return self.infeasible_verdict(),
                 Direction::Step {
                     slope,
                     prediction,
@@ -533,7 +534,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                         return self.track_stall(stalled);
                     }
                     if stalled {
-                        return Err(Status::Infeasible);
+                        return self.infeasible_verdict();
                     }
                     if self.settings.globalization.has_restoration() {
                         return self.enter_restoration(0.0);
@@ -697,9 +698,21 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         }
         self.stalled_iterations += 1;
         if self.stalled_iterations >= STALL_ITERATIONS {
-            return Err(Status::Infeasible);
+            return self.infeasible_verdict();
         }
         Ok(())
+    }
+
+    /// Ends the solve as infeasible at a stationary point of the violation, except that the
+    /// merit globalisation's verdict (from elastic QPs carrying the regularised Lagrangian
+    /// Hessian, whose regularisation after huge multipliers can shrink every step to
+    /// nothing) is first checked by the restoration phase, whose proximal-only QPs see the
+    /// violation alone: it reports infeasibility at its own stationary point, or restores.
+    fn infeasible_verdict(&mut self) -> Result<(), Status> {
+        if self.settings.globalization == Globalization::Merit && self.restoration.is_none() {
+            return self.enter_restoration(0.0);
+        }
+        Err(Status::Infeasible)
     }
 
     /// Solves the QP (elastic if it is infeasible or `force_elastic`), extracts the step and
