@@ -228,7 +228,7 @@ def test_merit_sqp_solves_two_obstacles_bounds_from_the_linear_guess():
     restoration phase checks that verdict with proximal-only QPs, restores, and the merit
     line search then reaches IPOPT's minimum instead of ending as infeasible at J = 49."""
     prob = rt.tasks.ballbot("two_obstacles_bounds")
-    kw = dict(scheme="trapezoidal", nodes=100, init="linear")
+    kw = dict(scheme="hermite_simpson", nodes=100, init="linear")
     sqp = rt.solve(prob, solver="sqp", options={"globalization": "merit"}, **kw)
     ipopt = rt.solve(prob, solver="ipopt", **kw)
     assert sqp.success, sqp.status
