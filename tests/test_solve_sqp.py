@@ -268,6 +268,31 @@ def test_schur_updates_follow_the_iterates_of_refactorisations():
         rt.solve(prob, **kw, options={"qp_schur_max_rows": -1})
 
 
+def test_plain_and_elastic_qps_have_separate_correction_limits():
+    """The plain QPs' correction limit does not depend on the elastic QPs' one: with no
+    elastic corrections allowed the plain QPs are still solved on their active sets, and
+    with no plain corrections more of them fall back to Clarabel. Every variant reaches
+    the same minimum."""
+    prob = rt.tasks.ballbot("one_obstacle")
+    kw = dict(scheme="trapezoidal", nodes=40, solver="sqp", init="zero")
+    default = rt.solve(prob, **kw)
+    split = rt.solve(
+        prob, **kw, options={"qp_active_set_changes": 40, "qp_elastic_active_set_changes": 0}
+    )
+    no_plain = rt.solve(
+        prob, **kw, options={"qp_active_set_changes": 0, "qp_elastic_active_set_changes": 40}
+    )
+    for sol in (default, split, no_plain):
+        assert sol.success, sol.status
+        assert sol.objective == pytest.approx(default.objective, rel=1e-9)
+        assert kkt_residual(sol) <= 1e-5
+    # Measured: 14 of 19 QPs solved warm with 40 plain corrections, 3 with none.
+    assert no_plain.stats["qp_warm_solves"] < split.stats["qp_warm_solves"]
+    assert no_plain.stats["qp_iterations"] > split.stats["qp_iterations"]
+    with pytest.raises(ValueError, match="qp_elastic_active_set_changes"):
+        rt.solve(prob, **kw, options={"qp_elastic_active_set_changes": -1})
+
+
 def test_sqp_wall_time_limit_is_a_status():
     # The limit is far below one iteration's cost on any machine: the quadrotor from the
     # zero guess now converges in well under a second, so a limit of a few tenths of a

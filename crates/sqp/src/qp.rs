@@ -57,7 +57,10 @@ pub(crate) struct QpSubproblem {
     settings: DefaultSettings<f64>,
     /// The warm-started solve on the predicted active set, if enabled.
     active_set: Option<ActiveSetQp>,
+    /// Working-set corrections allowed in a plain QP's active-set solve.
     active_set_changes: usize,
+    /// Working-set corrections allowed in an elastic QP's active-set solve.
+    elastic_active_set_changes: usize,
     qp_tol: f64,
     elastic: Option<ClarabelQp>,
     /// The last solution's step `d`.
@@ -148,6 +151,7 @@ impl QpSubproblem {
             n_rows,
             active_set,
             active_set_changes: options.qp_active_set_changes,
+            elastic_active_set_changes: options.qp_elastic_active_set_changes,
             qp_tol,
             plain: ClarabelQp {
                 solver: None,
@@ -324,7 +328,7 @@ impl QpSubproblem {
                 &data,
                 elastic,
                 &mut out,
-                self.active_set_changes,
+                self.elastic_active_set_changes,
                 self.qp_tol,
             );
             self.active_set_elapsed += start.elapsed();

@@ -205,8 +205,13 @@ pub struct SqpSettings {
     /// corrections fail. Default true.
     pub qp_warm_start: bool,
     /// Corrections of the predicted active set (primal-dual active-set rule: add violated
-    /// rows, drop negative multipliers) tried before falling back to Clarabel. Default 15.
+    /// rows, drop negative multipliers) tried on a plain QP before falling back to
+    /// Clarabel. Default 15.
     pub qp_active_set_changes: usize,
+    /// The same limit for the elastic and restoration QPs, whose corrections tend to
+    /// wander (tens to a thousand rows changing per correction) where a plain QP's shrink
+    /// towards its active set. Default 15.
+    pub qp_elastic_active_set_changes: usize,
     /// Rows by which a corrected working set may differ from the factorised one and still
     /// be solved through a Schur complement of that factorisation (one back-solve per
     /// changed row instead of a refactorisation; a refactorisation also happens when the
@@ -255,6 +260,7 @@ impl Default for SqpSettings {
             qp_max_iter: 200,
             qp_warm_start: true,
             qp_active_set_changes: 15,
+            qp_elastic_active_set_changes: 15,
             qp_schur_max_rows: 40,
             max_retries: 10,
             bound_push: 1e-2,
@@ -310,6 +316,7 @@ impl SqpSettings {
         "qp_max_iter",
         "qp_warm_start",
         "qp_active_set_changes",
+        "qp_elastic_active_set_changes",
         "qp_schur_max_rows",
         "max_retries",
         "bound_push",
@@ -507,6 +514,9 @@ impl SqpSettings {
             "qp_warm_start" => next.qp_warm_start = as_bool(name, &value, allowed::BOOL)?,
             "qp_active_set_changes" => {
                 next.qp_active_set_changes = as_count(name, &value, allowed::COUNT)?
+            }
+            "qp_elastic_active_set_changes" => {
+                next.qp_elastic_active_set_changes = as_count(name, &value, allowed::COUNT)?
             }
             "qp_schur_max_rows" => next.qp_schur_max_rows = as_count(name, &value, allowed::COUNT)?,
             "max_retries" => next.max_retries = as_count(name, &value, allowed::COUNT)?,

@@ -40,6 +40,9 @@ fn options_are_set_by_name() {
     assert!(!s.second_order_correction);
     assert_eq!(s.penalty_init, 10.0);
     assert_eq!(s.qp_max_iter, 300);
+    s.set_option("qp_elastic_active_set_changes", 4.into())
+        .unwrap();
+    assert_eq!(s.qp_elastic_active_set_changes, 4);
     for &name in SqpSettings::OPTION_NAMES {
         let mut t = SqpSettings::default();
         let err = t
@@ -65,7 +68,7 @@ fn unknown_option_lists_the_allowed_names() {
 #[test]
 fn invalid_values_name_the_option_and_the_allowed_values() {
     let mut s = SqpSettings::default();
-    let cases: [(&str, OptionValue, &str); 8] = [
+    let cases: [(&str, OptionValue, &str); 10] = [
         ("hessian", "newton".into(), "\"exact\" or \"bfgs\""),
         (
             "globalization",
@@ -82,6 +85,12 @@ fn invalid_values_name_the_option_and_the_allowed_values() {
         ("max_iter", (-3).into(), "an integer >= 0"),
         ("max_iter", 2.5.into(), "an integer >= 0"),
         ("armijo", 0.7.into(), "a number in (0, 0.5)"),
+        ("qp_active_set_changes", (-1).into(), "an integer >= 0"),
+        (
+            "qp_elastic_active_set_changes",
+            1.5.into(),
+            "an integer >= 0",
+        ),
     ];
     for (name, value, allowed) in cases {
         let err = s.set_option(name, value.clone()).unwrap_err();
