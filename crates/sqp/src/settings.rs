@@ -206,11 +206,13 @@ pub struct SqpSettings {
     pub qp_warm_start: bool,
     /// Corrections of the predicted active set (primal-dual active-set rule: add violated
     /// rows, drop negative multipliers) tried on a plain QP before falling back to
-    /// Clarabel. Default 15.
+    /// Clarabel. Its corrections usually converge (fewer rows change at each), so a
+    /// generous limit pays: 40 instead of 15 cuts the Clarabel iterations by 25-55 % at the
+    /// slow zero-guess ballbot points. Default 40.
     pub qp_active_set_changes: usize,
     /// The same limit for the elastic and restoration QPs, whose corrections tend to
-    /// wander (tens to a thousand rows changing per correction) where a plain QP's shrink
-    /// towards its active set. Default 15.
+    /// wander (tens to a thousand rows changing per correction) where those of a plain QP
+    /// shrink towards its active set. Default 15.
     pub qp_elastic_active_set_changes: usize,
     /// Rows by which a corrected working set may differ from the factorised one and still
     /// be solved through a Schur complement of that factorisation (one back-solve per
@@ -259,7 +261,7 @@ impl Default for SqpSettings {
             qp_tol: 1e-9,
             qp_max_iter: 200,
             qp_warm_start: true,
-            qp_active_set_changes: 15,
+            qp_active_set_changes: 40,
             qp_elastic_active_set_changes: 15,
             qp_schur_max_rows: 40,
             max_retries: 10,

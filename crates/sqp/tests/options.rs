@@ -14,6 +14,8 @@ fn defaults() {
     assert_eq!(s.convexification, Convexification::Augmented);
     assert_eq!(s.globalization, Globalization::Funnel);
     assert!(s.second_order_correction);
+    assert_eq!(s.qp_active_set_changes, 40);
+    assert_eq!(s.qp_elastic_active_set_changes, 15);
     assert!(s.validate().is_ok());
 }
 
