@@ -268,6 +268,15 @@ def warm_start_options(tol: float) -> dict[str, Any]:
     }
 
 
+def run_settings(tol: float, max_iter: int, options: dict[str, Any], warm: bool) -> dict[str, Any]:
+    """The options one IPOPT run gets: `default_settings`, then `warm_start_options` for a
+    primal-dual warm start, then the user's `options`, each overriding the ones before."""
+    settings = default_settings(tol, max_iter)
+    if warm:
+        settings.update(warm_start_options(tol))
+    return {**settings, **options}
+
+
 def solve_ipopt(
     tr: Any,
     y0: np.ndarray,
@@ -286,10 +295,7 @@ def solve_ipopt(
     y_lo, y_hi = tr.variable_bounds()
     g_lo, g_hi = tr.constraint_bounds()
     nlp = cyipopt.Problem(n=tr.n, m=tr.m, problem_obj=cb, lb=y_lo, ub=y_hi, cl=g_lo, cu=g_hi)
-    settings = default_settings(tol, max_iter)
-    if duals is not None:
-        settings.update(warm_start_options(tol))
-    settings.update(options)
+    settings = run_settings(tol, max_iter, options, warm=duals is not None)
     # IPOPT's timing statistics give the wall time of its callbacks, cyipopt's wrapping
     # included; the user's own output file, if any, is left alone.
     stats_file = None

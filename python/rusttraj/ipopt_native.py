@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from .ipopt import default_settings, typed_options, warm_start_options
+from .ipopt import run_settings, typed_options
 from .solver_result import SolverResult
 
 LIBRARIES = ("casadi", "cyipopt")
@@ -77,10 +77,7 @@ def solve_ipopt_native(
     solver failure (Ctrl-C gives status "interrupted")."""
     options = dict(options)
     path = library_path(str(options.pop("ipopt_library", default_library())))
-    settings = default_settings(tol, max_iter)
-    if duals is not None:
-        settings.update(warm_start_options(tol))
-    settings = typed_options({**settings, **options})
+    settings = typed_options(run_settings(tol, max_iter, options, warm=duals is not None))
     start = [] if duals is None else [np.asarray(d, dtype=np.float64).tolist() for d in duals]
     t0 = time.perf_counter()
     r = _core.solve_ipopt_native(

@@ -565,13 +565,7 @@ impl ActiveSetQp {
     ) -> bool {
         let (n, n_eq) = (self.n, self.n_eq);
         let (d, z) = self.x.split_at(n);
-        out.s.copy_from_slice(data.b);
-        for (col, &d_col) in d.iter().enumerate() {
-            for k in data.a.colptr[col]..data.a.colptr[col + 1] {
-                out.s[data.a.rowval[k]] -= data.a.nzval[k] * d_col;
-            }
-        }
-        let primal_tol = tol * (1.0 + data.b.iter().fold(0.0_f64, |m, v| m.max(v.abs())));
+        let primal_tol = row_slacks(data, d, out.s, tol);
         let dual_tol = tol * (1.0 + z.iter().fold(0.0_f64, |m, v| m.max(v.abs())));
         let mut optimal = true;
         for r in n_eq..self.n_rows {
@@ -621,13 +615,7 @@ impl ActiveSetQp {
     ) -> bool {
         let (n, n_eq) = (self.n, self.n_eq);
         let (d, z) = self.x.split_at(n);
-        out.s.copy_from_slice(data.b);
-        for (col, &d_col) in d.iter().enumerate() {
-            for k in data.a.colptr[col]..data.a.colptr[col + 1] {
-                out.s[data.a.rowval[k]] -= data.a.nzval[k] * d_col;
-            }
-        }
-        let primal_tol = tol * (1.0 + data.b.iter().fold(0.0_f64, |m, v| m.max(v.abs())));
+        let primal_tol = row_slacks(data, d, out.s, tol);
         let dual_tol = tol * (1.0 + nu);
         let mut optimal = true;
         for (r, state) in states.iter_mut().enumerate() {
@@ -674,6 +662,19 @@ impl ActiveSetQp {
         }
         true
     }
+}
+
+/// Writes the rows' slacks `s = b - A d` into `s` and returns the primal tolerance
+/// `tol (1 + |b|_inf)` that [`ActiveSetQp::check`] and its elastic counterpart test them
+/// against.
+fn row_slacks(data: &QpData<'_>, d: &[f64], s: &mut [f64], tol: f64) -> f64 {
+    s.copy_from_slice(data.b);
+    for (col, &d_col) in d.iter().enumerate() {
+        for k in data.a.colptr[col]..data.a.colptr[col + 1] {
+            s[data.a.rowval[k]] -= data.a.nzval[k] * d_col;
+        }
+    }
+    tol * (1.0 + data.b.iter().fold(0.0_f64, |m, v| m.max(v.abs())))
 }
 
 /// `residual = rhs - K x` for the unregularised KKT matrix of the working set (rows
