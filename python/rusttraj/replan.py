@@ -37,6 +37,11 @@ RTI_STEP = "rti_step"
 # The shortest horizon a shrinking replan keeps, as a fraction of the task's shortest
 # duration (the task's minimum duration shrinks with the elapsed time, but not to zero).
 MIN_HORIZON_FRACTION = 0.05
+# A replan's state is off the plan when it differs from the plan's state at that time by
+# more than this in some component (TVLQR's tracking error between replans stays below
+# 1e-4 for the ballbot; a 0.2 rad/s push is 0.2): the SQP's first working set then keeps
+# the previous plan's active bounds and equality rows but not its active inequality rows.
+OFF_PLAN = 1e-3
 
 
 @dataclass
@@ -160,7 +165,10 @@ class Replanner:
             duals, init_name, note = None, "linear", ""
         else:
             y0 = self._shifted(prev, t_now - self.t_plan, problem, x_now)
-            duals, note = self._duals(prev, tr)
+            off_plan = bool(
+                np.max(np.abs(x_now - prev.interpolate(t_now - self.t_plan)[0][0])) > OFF_PLAN
+            )
+            duals, note = self._duals(prev, tr, off_plan)
             init_name = "replan"
         rti = self.mode == "rti" and prev is not None
         sol = solve_transcribed(
@@ -266,13 +274,25 @@ class Replanner:
         xs[0] = x_now
         return np.concatenate([np.hstack([xs, us]).ravel(), [duration / (self.nodes - 1)]])
 
-    def _duals(self, prev: Solution, tr: Any) -> tuple[Duals | None, str]:
+    def _duals(self, prev: Solution, tr: Any, off_plan: bool) -> tuple[Duals | None, str]:
         """The previous plan's multipliers (and the SQP's working set), node by node, if
-        this NLP's rows are laid out as the previous one's; else None and why."""
+        this NLP's rows are laid out as the previous one's; else None and why. When the
+        state is `off_plan` (a push), a converging SQP replan's working set drops the previous active
+        inequality rows: the path then touches the keep-out circles at other nodes, and a
+        row that leaves costs more iterations in the first working set (its convexification
+        holds the step to it) than the QP's own corrections take to add the rows that
+        enter (0.2 rad/s pushes, ballbot N = 50: 5.3 to 4 iterations; docs/replanning.md)."""
         duals, note = warm_duals(prev, tr, self.solver)
         if duals is None:
             return None, note
-        return duals, "primal-dual (the previous plan's point, shifted, and multipliers)"
+        note = "primal-dual (the previous plan's point, shifted, and multipliers)"
+        if off_plan and self.mode == "converge" and duals.working_set is not None:
+            rows, variables = duals.working_set
+            lo, hi = tr.constraint_bounds()
+            rows = np.where(np.asarray(lo) == np.asarray(hi), rows, 0).astype(np.int8)
+            duals = Duals(duals.multipliers, duals.bound_multipliers, (rows, variables))
+            note += "; off the plan, the working set without its inequality rows"
+        return duals, note
 
 
 def _obstacles(obstacles: Sequence[Sequence[float]]) -> list[tuple[float, float, float]]:
