@@ -279,11 +279,15 @@ def test_bench_replan_prints_the_cold_warm_table(capsys):
     lines = capsys.readouterr().out.strip().splitlines()
     starts = [line.split("|")[5].strip() for line in lines[2:]]
     assert starts == [
-        *("cold", "primal", "primal_dual", "replanner"),
-        *("cold", "primal", "primal_dual", "replanner", "rti"),
+        *("cold", "at_optimum", "primal", "primal_dual", "replanner"),
+        *("cold", "at_optimum", "primal", "primal_dual", "replanner", "rti"),
     ]
     for line in lines[2:]:
         assert line.split("|")[6].strip() == "2/2", line
+    # A solve from the cold solution has nothing left to do: at most one iteration.
+    for line in lines[2:]:
+        if line.split("|")[5].strip() == "at_optimum":
+            assert float(line.split("|")[7]) <= 1, line
 
 
 def test_rti_takes_one_sqp_step_per_replan_towards_the_optimum():

@@ -255,7 +255,11 @@ def warm_start_options(tol: float) -> dict[str, Any]:
     barrier parameter near the one a solve to `tol` ends with (`tol / 100`; a near-optimal
     point needs little centring) and small pushes of the point, the slacks and the bound
     multipliers away from their bounds (1e-5, where the defaults, 1e-3, would move an
-    active obstacle or input constraint well off its optimum)."""
+    active obstacle or input constraint well off its optimum). MUMPS skips its permuting
+    scaling (MC64), whose symbolic analysis is the largest fixed cost of a solve (3 of the
+    7 ms IPOPT spends on a ballbot solve at N = 25 started at its optimum); it pays for
+    itself over a cold solve's iterations (without it they are 6-16 % slower), not over a
+    warm solve's few."""
     push = 1e-5
     return {
         "warm_start_init_point": "yes",
@@ -265,6 +269,7 @@ def warm_start_options(tol: float) -> dict[str, Any]:
         "warm_start_slack_bound_push": push,
         "warm_start_slack_bound_frac": push,
         "warm_start_mult_bound_push": push,
+        "mumps_permuting_scaling": 0,
     }
 
 

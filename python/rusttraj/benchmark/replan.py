@@ -7,7 +7,9 @@ Two scenarios, each a sequence of `moves` changes of one task (seeded):
   each time), so that every change is a push of that size against the previous one
   (tasks whose model has no such state skip it).
 
-Every change is solved by each start: "cold" (`rt.solve` from the linear guess), "primal"
+Every change is solved by each start: "cold" (`rt.solve` from the linear guess),
+"at_optimum" (`rt.solve` of the same change from the cold solution and its multipliers:
+the solver's fixed cost per solve, a floor for every warm start), "primal"
 and "primal_dual" (`rt.solve` from the previous change's solution, without and with its
 multipliers), "replanner" (`rt.Replanner.replan` with a receding horizon: the same task,
 its transcription re-made with new values and, for the SQP, the solver kept) and, for the
@@ -43,7 +45,7 @@ SCENARIOS = ("obstacle", "push")
 
 def _starts(solver: str) -> tuple[str, ...]:
     rti = ("rti",) if solver == "sqp" else ()
-    return ("cold", "primal", "primal_dual", "replanner", *rti)
+    return ("cold", "at_optimum", "primal", "primal_dual", "replanner", *rti)
 
 
 def _changes(
@@ -97,6 +99,14 @@ def _run(
                     )
                 )
             )
+        # The same change again from its own cold solution and multipliers: what a solve
+        # costs that has nothing left to do (the solver's fixed cost per solve).
+        optimum = runs["cold"][-1][0]
+        runs["at_optimum"].append(
+            _timed(
+                lambda p=problem, i=optimum: solve(p, scheme=scheme, nodes=n, solver=solver, init=i)
+            )
+        )
         for start, planner in planners.items():
             # A receding replan at (almost) the same time: this change's task from its own
             # initial state, warm from the planner's last plan.
