@@ -227,6 +227,8 @@ def test_peers_casadi_matches_rusttraj():
         quadrotor_nodes=15,
         repeats=1,
         solvers=("ipopt",),
+        # an option that leaves IPOPT's path alone: the same objective to the last bit
+        ipopt_variants={"quiet": {"print_frequency_iter": 2}},
     )
     assert [(r["task"], r["nodes"], r["init"]) for r in rows] == [
         ("goto", 10, "linear"),
@@ -236,7 +238,10 @@ def test_peers_casadi_matches_rusttraj():
         assert row["casadi_success"] and row["ipopt_success"], row
         assert row["casadi_objective"] == pytest.approx(row["ipopt_objective"], rel=1e-6)
         assert 0.0 < row["ipopt_callbacks"] < 1.0
+        assert row["solvers"] == ["casadi", "ipopt", "ipopt quiet"]
+        assert row["ipopt quiet_objective"] == row["ipopt_objective"]
     assert "CasADi IPOPT" in peers.format_table(rows)
+    assert "rusttraj ipopt quiet" in peers.format_table(rows)
 
 
 def test_peers_casadi_dynamics_match_rusttraj():

@@ -6,6 +6,10 @@ import pytest
 import rusttraj as rt
 from rusttraj import cli
 from rusttraj.benchmark import ipopt_options as m
+from rusttraj.ipopt_library import default_library
+
+# Both builds where CasADi is installed, else cyipopt-wheels' alone.
+LIBRARIES = sorted({"cyipopt", default_library()})
 
 CASE = m.Case("ballbot", "one_obstacle", "trapezoidal", 15, "linear")
 
@@ -13,8 +17,8 @@ CASE = m.Case("ballbot", "one_obstacle", "trapezoidal", 15, "linear")
 def test_option_sets_find_the_same_minimum_as_a_direct_solve():
     sets = [s for s in m.OPTION_SETS if s.name in ("defaults", "mumps_scaling=0")]
     sets.append(m.OPTION_SETS[-1])  # OPENBLAS_NUM_THREADS=1: a second environment
-    rows = m.measure([CASE], ["ipopt", "ipopt_native"], sets)
-    assert len(rows) == 2 * len(sets)
+    rows = m.measure([CASE], LIBRARIES, sets)
+    assert len(rows) == len(LIBRARIES) * len(sets)
     direct = rt.solve(rt.tasks.ballbot("one_obstacle"), scheme="trapezoidal", nodes=15)
     assert direct.success
     for r in rows:
@@ -22,8 +26,8 @@ def test_option_sets_find_the_same_minimum_as_a_direct_solve():
         assert r["objective"] == pytest.approx(direct.objective, rel=1e-6)
         assert r["passes"] == m.passes(direct)
     table = m.summary(rows)
-    assert {(s["solver"], s["set"]) for s in table} == {
-        (solver, s.name) for solver in ("ipopt", "ipopt_native") for s in sets
+    assert {(s["library"], s["set"]) for s in table} == {
+        (library, s.name) for library in LIBRARIES for s in sets
     }
     for s in table:
         assert s["cases"] == 1 and s["failed"] == 0 and s["other_minima"] == []

@@ -1,7 +1,6 @@
 """Solver options: IPOPT takes numbers of any numeric type, `tol`/`max_iter` come only
 from the arguments, bad options are named, and Ctrl-C ends IPOPT with a Solution."""
 
-import os
 import signal
 
 import numpy as np
@@ -69,20 +68,13 @@ def test_max_iter_out_of_range_is_a_value_error(solver, max_iter):
         rt.solve(rt.tasks.ballbot("goto"), nodes=10, solver=solver, max_iter=max_iter)
 
 
-def test_ipopt_ctrl_c_returns_an_interrupted_solution(monkeypatch):
-    # SIGINT arrives during the third iteration, as a Ctrl-C would.
-    original = ipopt._Callbacks.intermediate
-
-    def intermediate(self, alg_mod, iter_count, *args):
-        if iter_count == 3:
-            os.kill(os.getpid(), signal.SIGINT)
-        return original(self, alg_mod, iter_count, *args)
-
-    monkeypatch.setattr(ipopt._Callbacks, "intermediate", intermediate)
+def test_ipopt_ctrl_c_returns_an_interrupted_solution(ctrl_c_inside):
+    # two_obstacles_bounds from the zero guess takes IPOPT hundreds of iterations.
+    ctrl_c_inside("solve_ipopt")
     before = signal.getsignal(signal.SIGINT)
-    sol = rt.solve(rt.tasks.ballbot("two_obstacles"), nodes=40, init="zero")
+    sol = rt.solve(rt.tasks.ballbot("two_obstacles_bounds"), nodes=100, init="zero")
     assert sol.status == "interrupted" and not sol.success
-    # Stopped at the end of the interrupted iteration; the iterate is usable.
-    assert sol.iterations == 3
+    # Stopped at the end of an iteration; the iterate is usable.
+    assert 0 < sol.iterations < 3000
     assert sol.y.shape == (sol.transcription.n,) and np.all(np.isfinite(sol.y))
     assert signal.getsignal(signal.SIGINT) is before

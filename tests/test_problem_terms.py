@@ -247,7 +247,7 @@ def test_nan_while_solving_is_a_status_not_an_exception():
         t_bounds=(1, 1),
         running_cost=lambda x, u: ca.log(x[0]) + u[0] ** 2,
     )
-    for solver in ("ipopt", "ipopt_native", "sqp"):
+    for solver in ("ipopt", "sqp"):
         sol = rt.solve(problem, nodes=5, solver=solver, max_iter=20)
         assert not sol.success, (solver, sol.status)
 

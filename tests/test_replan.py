@@ -25,13 +25,8 @@ def one_obstacle():
     return rt.solve(rt.tasks.ballbot("one_obstacle"), nodes=NODES)
 
 
-@pytest.mark.parametrize("solver", ["ipopt", "ipopt_native"])
-def test_primal_dual_warm_start_beats_primal_only(solver, one_obstacle):
-    base = (
-        one_obstacle
-        if solver == "ipopt"
-        else rt.solve(one_obstacle.problem, nodes=NODES, solver=solver)
-    )
+def test_primal_dual_warm_start_beats_primal_only(one_obstacle):
+    solver, base = "ipopt", one_obstacle
     assert base.success and base.bound_multipliers is not None
     problem = moved(base.problem, dx=0.05)
     cold = rt.solve(problem, nodes=NODES, solver=solver)
@@ -55,11 +50,6 @@ def test_primal_dual_warm_start_beats_primal_only(solver, one_obstacle):
     # start (multipliers from a least-squares estimate, the default barrier) cannot use.
     assert warm.iterations < primal.iterations
     assert warm.iterations <= cold.iterations
-    # The multipliers of one IPOPT driver do not start the other's solve.
-    other = rt.solve(
-        problem, nodes=NODES, solver=({"ipopt", "ipopt_native"} - {solver}).pop(), init=base
-    )
-    assert other.warm_start == "primal" and f"{solver}'s" in other.warm_start_note
 
 
 def test_structure_mismatch_falls_back_to_primal(one_obstacle):

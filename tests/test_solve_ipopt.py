@@ -9,7 +9,7 @@ from kkt_check import kkt_residual
 import rusttraj as rt
 from rusttraj.benchmark.metrics import passes
 
-# Pinned observations (IPOPT 3.14 via cyipopt-wheels, MUMPS): (iterations, objective).
+# Pinned observations (IPOPT 3.14, MUMPS, cyipopt-wheels' build): (iterations, objective).
 # The objective is a property of the local minimum and is pinned tightly. The iteration
 # count is not: IPOPT's path depends on the CPU, the BLAS kernel and the MUMPS ordering
 # (one_obstacle took 32 iterations on one machine and 25 on another), so the reference
@@ -60,8 +60,9 @@ def test_timings_add_up(solved):
         "ipopt_internal",
     }
     assert sum(sol.timings.values()) == pytest.approx(sol.solve_time, rel=1e-9)
-    # IPOPT's timing statistics were found and parsed: cyipopt's wrapping costs something
-    assert sol.timings["ipopt_callback_overhead"] > 0.0
+    # the Rust callbacks' own bookkeeping (structures, the Ctrl-C check): small, not zero
+    t = sol.timings
+    assert 0.0 < t["ipopt_callback_overhead"] < 0.1 * (t["evaluation"] + t["hessian"])
 
 
 def test_incremental_init_from_previous_task(solved):

@@ -1,4 +1,4 @@
-"""The typed results `_core.solve_sqp` and `_core.solve_ipopt_native` return: read-only
+"""The typed results `_core.solve_sqp` and `_core.solve_ipopt` return: read-only
 pyclasses with numpy vectors, consistent with the NLP they solved."""
 
 import numpy as np
@@ -7,7 +7,7 @@ import pytest
 import rusttraj as rt
 from rusttraj import _core
 from rusttraj.ipopt import default_settings
-from rusttraj.ipopt_native import default_library, library_path
+from rusttraj.ipopt_library import default_library, library_path
 
 
 @pytest.fixture(scope="module")
@@ -59,23 +59,14 @@ def test_sqp_result_statuses_keep_their_names(goto_nlp):
     assert r.iterations == 1
 
 
-def test_ipopt_native_result_is_typed_and_matches_its_nlp(goto_nlp):
+def test_ipopt_result_is_typed_and_matches_its_nlp(goto_nlp):
     tr, y0 = goto_nlp
     path = library_path(default_library())
-    r = _core.solve_ipopt_native(tr, path, y0.tolist(), default_settings(1e-8, 200))
-    assert isinstance(r, _core.IpoptNativeResult)
+    r = _core.solve_ipopt(tr, path, y0.tolist(), default_settings(1e-8, 200))
+    assert isinstance(r, _core.IpoptResult)
     _check_common(r, tr)
     assert r.status == "solve_succeeded" and r.success and r.status_code == 0
     assert r.time_total >= r.time_evaluation + r.time_hessian >= 0
-    limited = _core.solve_ipopt_native(tr, path, y0.tolist(), default_settings(1e-8, 1))
+    limited = _core.solve_ipopt(tr, path, y0.tolist(), default_settings(1e-8, 1))
     assert limited.status == "maximum_iterations_exceeded" and limited.status_code == -1
     assert not limited.success
-
-
-def test_ipopt_status_names_are_one_table():
-    assert _core.ipopt_status_name(0) == "solve_succeeded"
-    assert _core.ipopt_status_name(-13) == "invalid_number_detected"
-    assert _core.ipopt_status_name(5) == "user_requested_stop"
-    assert _core.ipopt_status_name(5, interrupted=True) == "interrupted"
-    assert _core.ipopt_status_name(-1, interrupted=True) == "maximum_iterations_exceeded"
-    assert _core.ipopt_status_name(77) == "status_77"

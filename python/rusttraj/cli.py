@@ -62,7 +62,6 @@ def _stabilise_and_plot(sol: object, out_dir: str) -> None:
 # What `rusttraj solve --verbose` sets per solver.
 VERBOSE_OPTIONS: dict[str, dict[str, object]] = {
     "ipopt": {"print_level": 5},
-    "ipopt_native": {"print_level": 5},
     "sqp": {"verbose": True},
 }
 
@@ -179,7 +178,7 @@ def _bench_ipopt_options(args: argparse.Namespace) -> int:
         return _fail(f"--sets: unknown {sorted(unknown)}; allowed: {list(m.SET_NAMES)}")
     sets = [s for s in m.OPTION_SETS if s.name == "defaults" or s.name in wanted]
     rows = m.measure(
-        cases, args.solvers, sets, progress=lambda what: print(what, file=sys.stderr, flush=True)
+        cases, args.libraries, sets, progress=lambda what: print(what, file=sys.stderr, flush=True)
     )
     if args.json:
         with open(args.json, "w") as fh:
@@ -277,6 +276,7 @@ def _bench_peers(args: argparse.Namespace) -> int:
         quadrotor_nodes=args.quadrotor_nodes,
         repeats=args.repeats,
         solvers=tuple(args.solvers),
+        ipopt_variants={v: dict(_option(kv) for kv in v.split(",")) for v in args.ipopt_variants},
     )
     print(peers.format_table(rows))
     return 0 if all(r["same_objective"] for r in rows) else 1
@@ -355,7 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--scheme", default="hermite_simpson", choices=["euler", "trapezoidal", "hermite_simpson"]
     )
     solve.add_argument("--nodes", type=int, default=100)
-    solve.add_argument("--solver", default="ipopt", choices=["ipopt", "ipopt_native", "sqp"])
+    solve.add_argument("--solver", default="ipopt", choices=["ipopt", "sqp"])
     solve.add_argument("--init", default="linear", choices=["zero", "linear"])
     solve.add_argument("--tol", type=float, default=1e-6)
     solve.add_argument(
@@ -441,9 +441,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     replan.add_argument("--tasks", nargs="+", metavar="TASK")
     replan.add_argument("--nodes", type=_positive, nargs="+")
-    replan.add_argument(
-        "--solvers", nargs="+", default=["ipopt", "sqp"], choices=["ipopt", "ipopt_native", "sqp"]
-    )
+    replan.add_argument("--solvers", nargs="+", default=["ipopt", "sqp"], choices=["ipopt", "sqp"])
     replan.add_argument(
         "--scheme", default="hermite_simpson", choices=["euler", "trapezoidal", "hermite_simpson"]
     )
@@ -484,10 +482,18 @@ def build_parser() -> argparse.ArgumentParser:
     peers.add_argument(
         "--solvers",
         nargs="+",
-        default=["ipopt", "ipopt_native", "sqp"],
-        choices=["ipopt", "ipopt_native", "sqp"],
+        default=["ipopt", "sqp"],
+        choices=["ipopt", "sqp"],
     )
     peers.add_argument("--repeats", type=_positive, default=3)
+    peers.add_argument(
+        "--ipopt-variants",
+        nargs="+",
+        default=[],
+        metavar="KEY=VALUE[,KEY=VALUE]",
+        help="also rusttraj's IPOPT with these options, one column each, in the same rounds "
+        "(e.g. mumps_permuting_scaling=0 fixed_variable_treatment=relax_bounds)",
+    )
     peers.set_defaults(func=_bench_peers)
     opts = bench_sub.add_parser(
         "ipopt-options",
@@ -497,7 +503,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--stride", type=_positive, default=1, help="keep every STRIDE-th N of the N sweep"
     )
     opts.add_argument(
-        "--solvers", nargs="+", default=["ipopt", "ipopt_native"], choices=["ipopt", "ipopt_native"]
+        "--libraries",
+        nargs="+",
+        default=["casadi", "cyipopt"],
+        choices=["casadi", "cyipopt"],
+        help="the libipopt builds to run (CasADi's, cyipopt-wheels')",
     )
     opts.add_argument(
         "--sets",

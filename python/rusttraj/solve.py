@@ -12,7 +12,7 @@ from .problem import Problem
 from .solution import Solution
 from .solver_result import Duals
 
-SOLVERS = ("ipopt", "ipopt_native", "sqp")
+SOLVERS = ("ipopt", "sqp")
 INITS = ("zero", "linear")
 # The largest iteration limit (IPOPT counts iterations in a 32-bit int).
 MAX_ITER_LIMIT = 2**31 - 1
@@ -116,10 +116,6 @@ def solve_transcribed(
         from .ipopt import solve_ipopt
 
         result = solve_ipopt(tr, y0, float(tol), int(max_iter), options, ipopt_duals)
-    elif solver == "ipopt_native":
-        from .ipopt_native import solve_ipopt_native
-
-        result = solve_ipopt_native(tr, y0, float(tol), int(max_iter), options, ipopt_duals)
     else:
         from .sqp import solve_sqp
 

@@ -1,4 +1,4 @@
-"""What a solver driver (IPOPT through cyipopt, IPOPT from Rust, the SQP) returns to
+"""What a solver driver (IPOPT driven from Rust, the SQP) returns to
 `rt.solve`, which turns it into a `Solution`."""
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ class SolverResult:
         working_set: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> SolverResult:
         """The outcome of a Rust-driven solve (`_core.SqpResult` or
-        `_core.IpoptNativeResult`), with the wall time and its parts measured around it."""
+        `_core.IpoptResult`), with the wall time and its parts measured around it."""
         return cls(
             y=result.y,
             status=result.status,

@@ -1,11 +1,12 @@
-//! `_core.solve_ipopt_native`: IPOPT from a `libipopt` loaded at run time, driven from Rust
-//! through its C interface, with the GIL released.
+//! `_core.solve_ipopt` and `_core.check_ipopt_options`: IPOPT from a `libipopt` loaded at
+//! run time, driven from Rust through its C interface, with the GIL released.
 
 use crate::nlp::PyTranscription;
-use crate::result::PyIpoptNativeResult;
+use crate::result::PyIpoptResult;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
+use pyo3::IntoPyObjectExt;
 use rusttraj_ipopt::{IpoptLibrary, OptionValue, StartMultipliers};
 use rusttraj_transcription::Nlp;
 use std::collections::HashMap;
@@ -49,33 +50,8 @@ fn option_value(name: &str, value: &Bound<'_, PyAny>) -> PyResult<OptionValue> {
     }
 }
 
-/// Solves `tr` from `y0` with the IPOPT in the shared library `library`; `options` are
-/// IPOPT options by name (int, float or str, in the option's own type). `lambda_`, `z_lo`
-/// and `z_hi` (all three or none) are starting constraint and bound multipliers, read by
-/// IPOPT when `warm_start_init_point` is "yes". Returns an `IpoptNativeResult`; an option
-/// IPOPT rejects, a start of the wrong size or a library without IPOPT's C interface
-/// raises ValueError. Ctrl-C (checked once per iteration) stops the solve.
-#[pyfunction]
-#[pyo3(signature = (tr, library_path, y0, options, lambda_=None, z_lo=None, z_hi=None))]
-#[allow(clippy::too_many_arguments)]
-pub fn solve_ipopt_native<'py>(
-    py: Python<'py>,
-    mut tr: PyRefMut<'py, PyTranscription>,
-    library_path: &str,
-    y0: Vec<f64>,
-    options: &Bound<'py, PyDict>,
-    lambda_: Option<Vec<f64>>,
-    z_lo: Option<Vec<f64>>,
-    z_hi: Option<Vec<f64>>,
-) -> PyResult<Py<PyIpoptNativeResult>> {
-    if y0.len() != tr.inner.n() {
-        return Err(PyValueError::new_err(format!(
-            "y0: expected shape ({},), got ({},)",
-            tr.inner.n(),
-            y0.len()
-        )));
-    }
-    let lib = library(library_path)?;
+/// `options` (a dict of IPOPT option names to int, float or str) as the driver's list.
+fn option_list(options: &Bound<'_, PyDict>) -> PyResult<Vec<(String, OptionValue)>> {
     let mut opts = Vec::with_capacity(options.len());
     for (key, value) in options.iter() {
         let name: String = key.extract().map_err(|_| {
@@ -85,6 +61,63 @@ pub fn solve_ipopt_native<'py>(
         })?;
         opts.push((name.clone(), option_value(&name, &value)?));
     }
+    Ok(opts)
+}
+
+/// Checks `options` (as for `solve_ipopt`) with the IPOPT in the shared library
+/// `library_path` without solving, and returns them in the types IPOPT accepted (an int
+/// given for a real option comes back a float, and the other way round). ValueError
+/// naming the first option IPOPT rejects; IPOPT prints its reason to standard output.
+#[pyfunction]
+pub fn check_ipopt_options<'py>(
+    py: Python<'py>,
+    library_path: &str,
+    options: &Bound<'py, PyDict>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let lib = library(library_path)?;
+    let opts = option_list(options)?;
+    let accepted =
+        rusttraj_ipopt::check_options(&lib, &opts).map_err(|e| PyValueError::new_err(e.0))?;
+    let out = PyDict::new(py);
+    for (name, value) in accepted {
+        let v = match value {
+            OptionValue::Str(s) => s.into_bound_py_any(py)?,
+            OptionValue::Int(i) => i.into_bound_py_any(py)?,
+            OptionValue::Num(x) => x.into_bound_py_any(py)?,
+        };
+        out.set_item(name, v)?;
+    }
+    Ok(out)
+}
+
+/// Solves `tr` from `y0` with the IPOPT in the shared library `library`; `options` are
+/// IPOPT options by name (int, float or str, in the option's own type). `lambda_`, `z_lo`
+/// and `z_hi` (all three or none) are starting constraint and bound multipliers, read by
+/// IPOPT when `warm_start_init_point` is "yes". Returns an `IpoptResult`; an option
+/// IPOPT rejects, a start of the wrong size or a library without IPOPT's C interface
+/// raises ValueError. Ctrl-C (checked once per iteration) stops the solve.
+#[pyfunction]
+#[pyo3(signature = (tr, library_path, y0, options, lambda_=None, z_lo=None, z_hi=None))]
+#[allow(clippy::too_many_arguments)]
+pub fn solve_ipopt<'py>(
+    py: Python<'py>,
+    mut tr: PyRefMut<'py, PyTranscription>,
+    library_path: &str,
+    y0: Vec<f64>,
+    options: &Bound<'py, PyDict>,
+    lambda_: Option<Vec<f64>>,
+    z_lo: Option<Vec<f64>>,
+    z_hi: Option<Vec<f64>>,
+) -> PyResult<Py<PyIpoptResult>> {
+    if y0.len() != tr.inner.n() {
+        return Err(PyValueError::new_err(format!(
+            "y0: expected shape ({},), got ({},)",
+            tr.inner.n(),
+            y0.len()
+        )));
+    }
+    let lib = library(library_path)?;
+    let opts = option_list(options)?;
     let multipliers = match (&lambda_, &z_lo, &z_hi) {
         (Some(lambda), Some(z_lo), Some(z_hi)) => Some(StartMultipliers { lambda, z_lo, z_hi }),
         (None, None, None) => None,
@@ -101,5 +134,5 @@ pub fn solve_ipopt_native<'py>(
             rusttraj_ipopt::solve(&lib, nlp, &y0, multipliers, &opts, &mut keep_going)
         })
         .map_err(|e| PyValueError::new_err(e.0))?;
-    PyIpoptNativeResult::new_py(py, result)
+    PyIpoptResult::new_py(py, result)
 }

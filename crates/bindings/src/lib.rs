@@ -29,10 +29,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<terms::PyTermFunction>()?;
     m.add_class::<result::PySolveResult>()?;
     m.add_class::<result::PySqpResult>()?;
-    m.add_class::<result::PyIpoptNativeResult>()?;
+    m.add_class::<result::PyIpoptResult>()?;
     m.add_function(wrap_pyfunction!(sqp::solve_sqp, m)?)?;
-    m.add_function(wrap_pyfunction!(result::ipopt_status_name, m)?)?;
-    m.add_function(wrap_pyfunction!(ipopt::solve_ipopt_native, m)?)?;
+    m.add_function(wrap_pyfunction!(ipopt::check_ipopt_options, m)?)?;
+    m.add_function(wrap_pyfunction!(ipopt::solve_ipopt, m)?)?;
     m.add_function(wrap_pyfunction!(sqp::check_sqp_options, m)?)?;
     m.add(
         "SCHEME_NAMES",

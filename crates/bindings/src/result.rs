@@ -1,5 +1,5 @@
 //! `_core.SolveResult` and its two solver-specific subclasses `_core.SqpResult` and
-//! `_core.IpoptNativeResult`: what the Rust-driven solvers hand back to Python, read-only.
+//! `_core.IpoptResult`: what the Rust-driven solvers hand back to Python, read-only.
 
 use numpy::{IntoPyArray, PyArray1};
 use pyo3::prelude::*;
@@ -242,8 +242,8 @@ impl PySqpResult {
 
 /// IPOPT's result through its C interface: the common fields plus IPOPT's return code and
 /// where the wall time went [s].
-#[pyclass(name = "IpoptNativeResult", module = "rusttraj._core", frozen, extends = PySolveResult)]
-pub struct PyIpoptNativeResult {
+#[pyclass(name = "IpoptResult", module = "rusttraj._core", frozen, extends = PySolveResult)]
+pub struct PyIpoptResult {
     status_code: i32,
     time_evaluation: f64,
     time_hessian: f64,
@@ -251,9 +251,9 @@ pub struct PyIpoptNativeResult {
     time_total: f64,
 }
 
-impl PyIpoptNativeResult {
+impl PyIpoptResult {
     /// The Python object for `result`.
-    pub fn new_py(py: Python<'_>, result: IpoptResult) -> PyResult<Py<PyIpoptNativeResult>> {
+    pub fn new_py(py: Python<'_>, result: IpoptResult) -> PyResult<Py<PyIpoptResult>> {
         let base = PySolveResult {
             status: rusttraj_ipopt::status_name(result.status, result.stopped_by_caller),
             success: result.status == 0,
@@ -265,7 +265,7 @@ impl PyIpoptNativeResult {
             z_hi: result.z_hi,
         };
         let t = result.timings;
-        let sub = PyIpoptNativeResult {
+        let sub = PyIpoptResult {
             status_code: result.status,
             time_evaluation: t.evaluation.as_secs_f64(),
             time_hessian: t.hessian.as_secs_f64(),
@@ -277,7 +277,7 @@ impl PyIpoptNativeResult {
 }
 
 #[pymethods]
-impl PyIpoptNativeResult {
+impl PyIpoptResult {
     /// IPOPT's `ApplicationReturnStatus` code (0: solve succeeded).
     #[getter]
     fn status_code(&self) -> i32 {
@@ -307,13 +307,4 @@ impl PyIpoptNativeResult {
     fn time_total(&self) -> f64 {
         self.time_total
     }
-}
-
-/// The status name of IPOPT's return `code` as rusttraj reports it (`"solve_succeeded"`,
-/// ...; `"interrupted"` for a stop the caller asked for, `"status_<code>"` for an unknown
-/// code). The cyipopt driver names its statuses by the same table.
-#[pyfunction]
-#[pyo3(signature = (code, interrupted = false))]
-pub fn ipopt_status_name(code: i32, interrupted: bool) -> String {
-    rusttraj_ipopt::status_name(code, interrupted)
 }

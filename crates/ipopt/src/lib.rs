@@ -170,6 +170,31 @@ pub enum OptionValue {
     Num(f64),
 }
 
+impl fmt::Display for OptionValue {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            OptionValue::Str(s) => write!(f, "{s:?}"),
+            OptionValue::Int(i) => write!(f, "{i}"),
+            OptionValue::Num(x) => write!(f, "{x:?}"),
+        }
+    }
+}
+
+impl OptionValue {
+    /// The values to offer IPOPT for this one, in order: a number also in the other
+    /// number type (IPOPT has separate integer and real options and accepts only the
+    /// option's own), a string as it is.
+    fn candidates(&self) -> Vec<OptionValue> {
+        match self {
+            OptionValue::Int(i) => vec![self.clone(), OptionValue::Num(f64::from(*i))],
+            OptionValue::Num(x) if x.fract() == 0.0 && x.abs() < f64::from(Index::MAX) => {
+                vec![self.clone(), OptionValue::Int(*x as Index)]
+            }
+            _ => vec![self.clone()],
+        }
+    }
+}
+
 /// What one solve returns.
 #[derive(Debug, Clone)]
 pub struct IpoptResult {
@@ -431,6 +456,47 @@ struct Handle<'l> {
     problem: Problem,
 }
 
+impl<'l> Handle<'l> {
+    /// `CreateIpoptProblem` with this module's callbacks: variables bounded by `x_lo` and
+    /// `x_hi`, constraints by `g_lo` and `g_hi` (IPOPT copies them), and the numbers of
+    /// Jacobian and Hessian entries.
+    fn create(
+        lib: &'l IpoptLibrary,
+        x_lo: &mut [f64],
+        x_hi: &mut [f64],
+        g_lo: &mut [f64],
+        g_hi: &mut [f64],
+        nele_jac: Index,
+        nele_hess: Index,
+    ) -> Result<Self, IpoptError> {
+        // SAFETY: the bound arrays have the declared sizes and outlive the call.
+        let problem = unsafe {
+            (lib.create)(
+                index("n", x_lo.len())?,
+                x_lo.as_mut_ptr(),
+                x_hi.as_mut_ptr(),
+                index("m", g_lo.len())?,
+                g_lo.as_mut_ptr(),
+                g_hi.as_mut_ptr(),
+                nele_jac,
+                nele_hess,
+                0,
+                eval_f,
+                eval_g,
+                eval_grad_f,
+                eval_jac_g,
+                eval_h,
+            )
+        };
+        if problem.is_null() {
+            return Err(IpoptError(
+                "IPOPT could not create the problem (CreateIpoptProblem returned null)".into(),
+            ));
+        }
+        Ok(Handle { lib, problem })
+    }
+}
+
 impl Drop for Handle<'_> {
     fn drop(&mut self) {
         // SAFETY: `problem` came from this library's CreateIpoptProblem and is freed once.
@@ -469,11 +535,71 @@ fn check_len(name: &str, v: &[f64], want: usize) -> Result<(), IpoptError> {
     Ok(())
 }
 
+/// Passes `options` to the problem in `handle`, each number in whichever number type IPOPT
+/// accepts for it ([`OptionValue::candidates`]), and returns the values IPOPT accepted.
+/// An option IPOPT rejects in every type is an error naming it; IPOPT's reason goes to its
+/// console output (standard output).
+fn set_options(
+    handle: &Handle<'_>,
+    options: &[(String, OptionValue)],
+) -> Result<Vec<(String, OptionValue)>, IpoptError> {
+    let lib = handle.lib;
+    let mut accepted = Vec::with_capacity(options.len());
+    for (name, value) in options {
+        let key = CString::new(name.as_str())
+            .map_err(|_| IpoptError(format!("options: bad option name {name:?}")))?;
+        let mut taken = None;
+        for candidate in value.candidates() {
+            // SAFETY: `key` and `v` are NUL-terminated and outlive the call.
+            let ok = unsafe {
+                match &candidate {
+                    OptionValue::Str(s) => {
+                        let v = CString::new(s.as_str()).map_err(|_| {
+                            IpoptError(format!("options['{name}']: bad string value {s:?}"))
+                        })?;
+                        (lib.str_option)(handle.problem, key.as_ptr(), v.as_ptr())
+                    }
+                    OptionValue::Int(i) => (lib.int_option)(handle.problem, key.as_ptr(), *i),
+                    OptionValue::Num(x) => (lib.num_option)(handle.problem, key.as_ptr(), *x),
+                }
+            };
+            if ok {
+                taken = Some(candidate);
+                break;
+            }
+        }
+        match taken {
+            Some(v) => accepted.push((name.clone(), v)),
+            None => {
+                return Err(IpoptError(format!(
+                    "options['{name}']: IPOPT rejected {value}"
+                )))
+            }
+        }
+    }
+    Ok(accepted)
+}
+
+/// Checks `options` with the IPOPT in `lib` on a one-variable problem, without solving,
+/// and returns them in the types IPOPT accepted (see [`set_options`]); the error [`solve`]
+/// would give for the first option IPOPT rejects.
+pub fn check_options(
+    lib: &IpoptLibrary,
+    options: &[(String, OptionValue)],
+) -> Result<Vec<(String, OptionValue)>, IpoptError> {
+    let (mut lo, mut hi) = ([0.0], [1.0]);
+    // One variable with its bounds, no constraints; never solved, so the callbacks are
+    // never called.
+    let handle = Handle::create(lib, &mut lo, &mut hi, &mut [], &mut [], 0, 0)?;
+    set_options(&handle, options)
+}
+
 /// Solves `nlp` from `y0` (and the multipliers `start`, see [`StartMultipliers`]) with
 /// the IPOPT in `lib` and `options` (IPOPT's names and values). `keep_going` is called
 /// once per iteration; returning false stops the solve (IPOPT status 5, with
 /// `stopped_by_caller` set). An option IPOPT rejects or a start of the wrong size is an
-/// error naming it; a solver failure is a status.
+/// error naming it (numbers are passed in whichever number type IPOPT accepts for
+/// the option, see [`check_options`]); a solver failure is a status.
 pub fn solve(
     lib: &IpoptLibrary,
     nlp: &mut dyn Nlp,
@@ -510,54 +636,10 @@ pub fn solve(
     }
     let nele_jac = index("jacobian entries", nlp.jacobian_structure().0.len())?;
     let nele_hess = index("hessian entries", nlp.hessian_structure().0.len())?;
-    // SAFETY: the arrays have the declared sizes; IPOPT copies the bounds.
-    let problem = unsafe {
-        (lib.create)(
-            index("n", n)?,
-            y_lo.as_mut_ptr(),
-            y_hi.as_mut_ptr(),
-            index("m", m)?,
-            g_lo.as_mut_ptr(),
-            g_hi.as_mut_ptr(),
-            nele_jac,
-            nele_hess,
-            0,
-            eval_f,
-            eval_g,
-            eval_grad_f,
-            eval_jac_g,
-            eval_h,
-        )
-    };
-    if problem.is_null() {
-        return Err(IpoptError(
-            "IPOPT could not create the problem (CreateIpoptProblem returned null)".into(),
-        ));
-    }
-    let handle = Handle { lib, problem };
-    for (name, value) in options {
-        let key = CString::new(name.as_str())
-            .map_err(|_| IpoptError(format!("options: bad option name {name:?}")))?;
-        // SAFETY: `key` and `v` are NUL-terminated and outlive the call.
-        let accepted = unsafe {
-            match value {
-                OptionValue::Str(s) => {
-                    let v = CString::new(s.as_str()).map_err(|_| {
-                        IpoptError(format!("options['{name}']: bad string value {s:?}"))
-                    })?;
-                    (lib.str_option)(handle.problem, key.as_ptr(), v.as_ptr())
-                }
-                OptionValue::Int(i) => (lib.int_option)(handle.problem, key.as_ptr(), *i),
-                OptionValue::Num(x) => (lib.num_option)(handle.problem, key.as_ptr(), *x),
-            }
-        };
-        if !accepted {
-            return Err(IpoptError(format!(
-                "options['{name}']: IPOPT rejected {value:?} (unknown option, wrong type or \
-                 out of range; see IPOPT's options reference)"
-            )));
-        }
-    }
+    let handle = Handle::create(
+        lib, &mut y_lo, &mut y_hi, &mut g_lo, &mut g_hi, nele_jac, nele_hess,
+    )?;
+    set_options(&handle, options)?;
     // SAFETY: the callback has the C interface's signature.
     unsafe { (lib.set_intermediate)(handle.problem, intermediate) };
     let mut y = y0.to_vec();
@@ -625,6 +707,18 @@ mod tests {
         // The C maths library is on every Linux machine and has no IPOPT in it.
         let err = IpoptLibrary::load("libm.so.6").unwrap_err();
         assert!(err.0.contains("has no CreateIpoptProblem"), "{err}");
+    }
+
+    #[test]
+    fn numbers_are_offered_in_both_number_types() {
+        use OptionValue::*;
+        assert_eq!(Int(3).candidates(), [Int(3), Num(3.0)]);
+        assert_eq!(Num(2.0).candidates(), [Num(2.0), Int(2)]);
+        assert_eq!(Num(2.5).candidates(), [Num(2.5)]);
+        assert_eq!(Num(1e12).candidates(), [Num(1e12)]);
+        assert_eq!(Str("yes".into()).candidates(), [Str("yes".into())]);
+        assert_eq!(Num(-1.0).to_string(), "-1.0");
+        assert_eq!(Str("mumps".into()).to_string(), "\"mumps\"");
     }
 
     #[test]

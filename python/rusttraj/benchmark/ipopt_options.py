@@ -1,5 +1,6 @@
 """`rusttraj bench ipopt-options`: IPOPT option sets on the IPOPT configurations of the
-paper preset, both IPOPT drivers, as total-time ratios against rusttraj's defaults, with
+paper preset, on each libipopt build (CasADi's, cyipopt-wheels'), as total-time ratios
+against rusttraj's defaults, with
 the cases where an option set finds another minimum (objective or sides of obstacles).
 
 An option set is IPOPT options plus environment variables; the environment must be set
@@ -17,6 +18,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from ..ipopt_library import LIBRARIES
 from .metrics import passes
 from .presets import paper
 from .sqp_ratios import Case, solve_case, start
@@ -47,6 +49,8 @@ OPTION_SETS = (
     OptionSet("mumps_scaling=0", {"mumps_scaling": 0}),
     OptionSet("mumps_scaling=8", {"mumps_scaling": 8}),
     OptionSet("nlp_scaling=none", {"nlp_scaling_method": "none"}),
+    OptionSet("fixed_variables=relax_bounds", {"fixed_variable_treatment": "relax_bounds"}),
+    OptionSet("fixed_variables=make_constraint", {"fixed_variable_treatment": "make_constraint"}),
     OptionSet("OPENBLAS_NUM_THREADS=1", env={"OPENBLAS_NUM_THREADS": "1"}),
 )
 SET_NAMES = tuple(s.name for s in OPTION_SETS)
@@ -68,27 +72,28 @@ def preset_cases(stride: int = 1) -> list[Case]:
     return list(seen.values())
 
 
-def _solve(case: Case, solver: str, init: Any, s: OptionSet) -> Any:
-    return solve_case(case, solver, init, {"max_wall_time": TIME_LIMIT, **s.options})
+def _solve(case: Case, library: str, init: Any, s: OptionSet) -> Any:
+    options = {"max_wall_time": TIME_LIMIT, "ipopt_library": library, **s.options}
+    return solve_case(case, "ipopt", init, options)
 
 
 def solve_sets(
-    case: Case, solvers: Iterable[str], sets: Iterable[OptionSet]
+    case: Case, libraries: Iterable[str], sets: Iterable[OptionSet]
 ) -> list[dict[str, Any]]:
-    """In this process: `case` with each solver and each option set (after one warm-up
+    """In this process: `case` on each libipopt and with each option set (after one warm-up
     solve with the first set), one row each: status, iterations, objective, solve time,
     sides of obstacles. Every solve stops after TIME_LIMIT s."""
     init = start(case)
     sets = list(sets)
     rows = []
-    for solver in solvers:
-        _solve(case, solver, init, sets[0])  # warm-up: library loading out of the timing
+    for library in libraries:
+        _solve(case, library, init, sets[0])  # warm-up: library loading out of the timing
         for s in sets:
-            sol = _solve(case, solver, init, s)
+            sol = _solve(case, library, init, s)
             rows.append(
                 asdict(case)
                 | {
-                    "solver": solver,
+                    "library": library,
                     "set": s.name,
                     "status": sol.status,
                     "success": sol.success,
@@ -101,16 +106,16 @@ def solve_sets(
     return rows
 
 
-def _subprocess(case: Case, solvers: list[str], sets: list[OptionSet]) -> list[dict[str, Any]]:
+def _subprocess(case: Case, libraries: list[str], sets: list[OptionSet]) -> list[dict[str, Any]]:
     env = dict(os.environ) | sets[0].env
     code = (
         "import json, sys; from rusttraj.benchmark import ipopt_options as m; "
         "a = json.loads(sys.stdin.read()); "
-        "print(json.dumps(m.solve_sets(m.Case(**a['case']), a['solvers'], "
+        "print(json.dumps(m.solve_sets(m.Case(**a['case']), a['libraries'], "
         "[m.OptionSet(**s) for s in a['sets']])))"
     )
     payload = json.dumps(
-        {"case": asdict(case), "solvers": solvers, "sets": [asdict(s) for s in sets]}
+        {"case": asdict(case), "libraries": libraries, "sets": [asdict(s) for s in sets]}
     )
     out = subprocess.run(
         [sys.executable, "-c", code],
@@ -125,13 +130,13 @@ def _subprocess(case: Case, solvers: list[str], sets: list[OptionSet]) -> list[d
 
 def measure(
     cases: Iterable[Case],
-    solvers: Iterable[str] = ("ipopt", "ipopt_native"),
+    libraries: Iterable[str] = LIBRARIES,
     sets: Iterable[OptionSet] = OPTION_SETS,
     progress: Callable[[str], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Every case with every solver and option set, interleaved case by case: per case one
-    subprocess per distinct environment. One row per (case, solver, set)."""
-    sets, solvers = list(sets), list(solvers)
+    """Every case on every libipopt with every option set, interleaved case by case: per
+    case one subprocess per distinct environment. One row per (case, library, set)."""
+    sets, libraries = list(sets), list(libraries)
     groups: dict[str, list[OptionSet]] = {}
     for s in sets:
         groups.setdefault(json.dumps(s.env, sort_keys=True), []).append(s)
@@ -141,7 +146,7 @@ def measure(
             progress(f"{case.label} {case.scheme} N={case.nodes} {case.init}")
         order = list(groups.values())
         for group in order[i % len(order) :] + order[: i % len(order)]:
-            rows += _subprocess(case, solvers, group)
+            rows += _subprocess(case, libraries, group)
     return rows
 
 
@@ -157,14 +162,16 @@ def same_minimum(row: dict[str, Any], ref: dict[str, Any]) -> bool:
 
 
 def summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per (solver, set): total solve time and its ratio to the defaults' over the same
+    """Per (library, set): total solve time and its ratio to the defaults' over the same
     cases, total iterations, failures, and the cases with another minimum than the defaults'."""
-    key = lambda r: (r["robot"], r["task"], r["scheme"], r["nodes"], r["init"], r["solver"])  # noqa: E731
+    key = lambda r: (r["robot"], r["task"], r["scheme"], r["nodes"], r["init"], r["library"])  # noqa: E731
     ref = {key(r): r for r in rows if r["set"] == "defaults"}
     out = []
-    for solver in dict.fromkeys(r["solver"] for r in rows):
+    for library in dict.fromkeys(r["library"] for r in rows):
         for name in dict.fromkeys(r["set"] for r in rows):
-            mine = [r for r in rows if r["solver"] == solver and r["set"] == name and key(r) in ref]
+            mine = [
+                r for r in rows if r["library"] == library and r["set"] == name and key(r) in ref
+            ]
             base = [ref[key(r)] for r in mine]
             total, total_ref = (
                 sum(r["solve_time"] for r in mine),
@@ -172,7 +179,7 @@ def summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             )
             out.append(
                 {
-                    "solver": solver,
+                    "library": library,
                     "set": name,
                     "cases": len(mine),
                     "total_s": total,
@@ -193,14 +200,14 @@ def summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 def format_table(summary_rows: list[dict[str, Any]]) -> str:
     """The summary as a Markdown table."""
     lines = [
-        "| solver | option set | cases | total s | ratio to defaults | iterations (defaults) "
+        "| libipopt | option set | cases | total s | ratio to defaults | iterations (defaults) "
         "| failed | other minima |",
         "|" + "---|" * 8,
     ]
     for s in summary_rows:
         other = "; ".join(s["other_minima"]) or "none"
         lines.append(
-            f"| {s['solver']} | {s['set']} | {s['cases']} | {s['total_s']:.2f} | {s['ratio']:.3f} "
+            f"| {s['library']} | {s['set']} | {s['cases']} | {s['total_s']:.2f} | {s['ratio']:.3f} "
             f"| {s['iterations']} ({s['iterations_ref']}) | {s['failed']} | {other} |"
         )
     return "\n".join(lines)

@@ -167,14 +167,21 @@ def _casadi(problem: Problem, scheme: str, nodes: int, init: str) -> Callable[[]
 
 
 def _rusttraj(
-    problem: Problem, scheme: str, nodes: int, init: str, solver: str
+    problem: Problem,
+    scheme: str,
+    nodes: int,
+    init: str,
+    solver: str,
+    options: dict[str, Any] | None = None,
 ) -> Callable[[], dict[str, Any]]:
-    """One timed rusttraj solve as a function."""
+    """One timed rusttraj solve (with `options` for the solver) as a function."""
 
     def run() -> dict[str, Any]:
-        sol = solve(problem, scheme=scheme, nodes=nodes, solver=solver, init=init, tol=TOL)
+        sol = solve(
+            problem, scheme=scheme, nodes=nodes, solver=solver, init=init, tol=TOL, options=options
+        )
         share = {"callbacks": float("nan"), "overhead": float("nan")}
-        if solver.startswith("ipopt"):
+        if solver == "ipopt":
             t = dict(sol.timings)
             overhead = t.pop("ipopt_callback_overhead", float("nan"))
             t.pop("ipopt_internal")
@@ -221,12 +228,14 @@ def compare(
     quadrotor_nodes: int = 50,
     repeats: int = 3,
     solvers: tuple[str, ...] = ("ipopt", "sqp"),
+    ipopt_variants: dict[str, dict[str, Any]] | None = None,
 ) -> list[dict[str, Any]]:
     """One row per task and scheme: setup and solve time, objective and status of
     CasADi-IPOPT and of rusttraj's `solvers`, time ratios, and whether the objectives agree
     to `SAME_OBJECTIVE_RTOL`. A task is `goto` (the ballbot's) or `robot/task`; ballbot
     tasks run on `nodes` from the linear guess, the quadrotor on `quadrotor_nodes` from
-    the zero guess."""
+    the zero guess. `ipopt_variants` adds, per name, rusttraj's IPOPT with those options
+    (CasADi keeps the common options), interleaved with the others in the same rounds."""
     protocol = {"ballbot": (nodes, "linear"), "quadrotor": (quadrotor_nodes, "zero")}
     rows = []
     for spec in tasks:
@@ -238,6 +247,8 @@ def compare(
             runs = {"casadi": _casadi(problem, scheme, n, init)}
             for solver in ("ipopt", *[s for s in solvers if s != "ipopt"]):
                 runs[solver] = _rusttraj(problem, scheme, n, init, solver)
+            for name, options in (ipopt_variants or {}).items():
+                runs[f"ipopt {name}"] = _rusttraj(problem, scheme, n, init, "ipopt", options)
             res = _interleaved(runs, repeats)
             ref = res["casadi"]["objective"]
             diff = abs(res["ipopt"]["objective"] - ref) / abs(ref)
@@ -270,7 +281,6 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     names = {
         "casadi": "CasADi IPOPT",
         "ipopt": "rusttraj IPOPT",
-        "ipopt_native": "rusttraj IPOPT (native)",
         "sqp": "rusttraj SQP",
     }
     pct = lambda v: "" if v != v else f"{100 * v:.0f} %"  # noqa: E731 (NaN: not measured)
@@ -278,7 +288,8 @@ def format_table(rows: list[dict[str, Any]]) -> str:
         for key in r["solvers"]:
             ratio = r["casadi_solve"] / r[f"{key}_solve"]
             lines.append(
-                f"| {r['task']} | {r['scheme']} | {r['nodes']} | {r['init']} | {names[key]} "
+                f"| {r['task']} | {r['scheme']} | {r['nodes']} | {r['init']} "
+                f"| {names.get(key, 'rusttraj ' + key)} "
                 f"| {r[f'{key}_status']} | {r[f'{key}_iterations']} | {r[f'{key}_setup']:.3f} "
                 f"| {r[f'{key}_solve']:.3f} | {ratio:.2f} | {pct(r[f'{key}_callbacks'])} "
                 f"| {pct(r[f'{key}_overhead'])} | {r[f'{key}_objective']:.10f} |"
