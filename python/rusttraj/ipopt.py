@@ -46,9 +46,8 @@ def warm_start_options(tol: float) -> dict[str, Any]:
     multipliers away from their bounds (1e-5, where the defaults, 1e-3, would move an
     active obstacle or input constraint well off its optimum). MUMPS skips its permuting
     scaling (MC64), whose symbolic analysis is the largest fixed cost of a solve (3 of the
-    7 ms IPOPT spends on a ballbot solve at N = 25 started at its optimum); it pays for
-    itself over a cold solve's iterations (without it they are 6-16 % slower), not over a
-    warm solve's few."""
+    7 ms IPOPT spends on a ballbot solve at N = 25 started at its optimum). A cold solve
+    gains nothing from leaving it out (4-6 % slower, docs/replanning.md) and keeps it."""
     push = 1e-5
     return {
         "warm_start_init_point": "yes",
