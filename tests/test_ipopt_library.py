@@ -61,6 +61,15 @@ def test_time_limits_are_statuses(option, status):
     assert np.all(np.isfinite(sol.y))
 
 
+@pytest.mark.parametrize("library", LIBRARIES)
+def test_an_infeasible_problem_is_detected(library):
+    # Two nodes cannot reach a goal at rest 1 m away with zero rates at both ends.
+    sol = rt.solve(
+        rt.tasks.ballbot("goto"), nodes=2, scheme="trapezoidal", options={"ipopt_library": library}
+    )
+    assert sol.status == "infeasible_problem_detected" and not sol.success
+
+
 def test_an_infinite_gradient_is_a_status():
     ca = pytest.importorskip("casadi")
     model = rt.Model.from_casadi(lambda x, u: ca.vertcat(x[1], u[0]), nx=2, nu=1)

@@ -8,7 +8,7 @@ import platform
 from importlib import metadata
 from typing import Any
 
-PACKAGES = {"numpy": "numpy", "scipy": "scipy", "cyipopt": "cyipopt-wheels"}
+PACKAGES = {"numpy": "numpy", "scipy": "scipy", "cyipopt": "cyipopt-wheels", "casadi": "casadi"}
 
 
 def _version(dist: str) -> str:
@@ -20,11 +20,14 @@ def _version(dist: str) -> str:
 
 @functools.cache
 def versions() -> dict[str, str]:
-    """rusttraj, numpy, scipy, cyipopt and Python versions."""
+    """rusttraj, numpy, scipy, cyipopt-wheels, CasADi and Python versions, and which of
+    the two packages' libipopt IPOPT runs on by default."""
     from .. import __version__
+    from ..ipopt_library import default_library
 
     out = {"rusttraj": __version__}
     out.update({name: _version(dist) for name, dist in PACKAGES.items()})
+    out["ipopt_library"] = default_library()
     out["python"] = platform.python_version()
     return out
 

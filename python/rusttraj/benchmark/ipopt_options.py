@@ -1,7 +1,7 @@
 """`rusttraj bench ipopt-options`: IPOPT option sets on the IPOPT configurations of the
 paper preset, on each libipopt build (CasADi's, cyipopt-wheels'), as total-time ratios
-against rusttraj's defaults, with
-the cases where an option set finds another minimum (objective or sides of obstacles).
+against rusttraj's defaults, with the cases where an option set finds another minimum
+(objective or sides of obstacles).
 
 An option set is IPOPT options plus environment variables; the environment must be set
 before libipopt and its BLAS load, so each (case, environment) is solved in its own
