@@ -29,6 +29,9 @@ pub(crate) enum QpOutcome {
     Infeasible,
     /// Anything else: unbounded, iteration limit, numerical trouble.
     Failed,
+    /// Stopped at the iteration cap of [`QpSubproblem::solve_within`]; the step and duals
+    /// are the last iterate.
+    Unfinished,
 }
 
 /// One QP in Clarabel form and its solver, created at the first solve.
@@ -289,6 +292,16 @@ impl QpSubproblem {
     /// Solves the plain QP: on the predicted active set if that succeeds, else with
     /// Clarabel. Either way the solution's active set becomes the next prediction.
     pub(crate) fn solve(&mut self) -> QpOutcome {
+        self.solve_within(None)
+    }
+
+    /// [`QpSubproblem::solve`], except that Clarabel stops after `clarabel_iterations`
+    /// (`None`: its own limit). A QP still unsolved then ends [`QpOutcome::Unfinished`] with
+    /// Clarabel's last iterate as step and duals; [`QpSubproblem::solve_cold`] finishes it.
+    /// A nearly degenerate QP (multipliers of 1e10) can take Clarabel 200 iterations where
+    /// a regular one takes 15 to 35, and the caller may need no more than the size of its
+    /// multipliers.
+    pub(crate) fn solve_within(&mut self, clarabel_iterations: Option<usize>) -> QpOutcome {
         let start = Instant::now();
         if let Some(active_set) = self.active_set.as_mut() {
             let (data, mut out) = warm_view(&self.plain, &mut self.d, &mut self.z, &mut self.s);
@@ -299,7 +312,47 @@ impl QpSubproblem {
                 return self.finish(start, 0, QpOutcome::Solved);
             }
         }
+        let Some(cap) = clarabel_iterations else {
+            return self.solve_clarabel(start);
+        };
+        let mut capped = self.settings.clone();
+        capped.max_iter = u32::try_from(cap).unwrap_or(u32::MAX).min(capped.max_iter);
+        let (outcome, iters) = self.plain.attempt(&capped);
+        let stopped = self.plain.solver.as_ref().and_then(|s| {
+            (s.solution.status == SolverStatus::MaxIterations).then_some(&s.solution)
+        });
+        match (outcome, stopped) {
+            (QpOutcome::Failed, Some(sol)) => {
+                self.d.copy_from_slice(&sol.x[..self.n]);
+                self.z.copy_from_slice(&sol.z[..self.n_rows]);
+                self.s.copy_from_slice(&sol.s[..self.n_rows]);
+                self.finish(start, iters, QpOutcome::Unfinished)
+            }
+            (QpOutcome::Failed, None) => {
+                // Numerical trouble: the full solve, which rebuilds a reused solver.
+                let (outcome, more) = self.plain.solve(&self.settings);
+                self.finish_clarabel(start, iters + more, outcome)
+            }
+            _ => self.finish_clarabel(start, iters, outcome),
+        }
+    }
+
+    /// Finishes an [`QpOutcome::Unfinished`] solve with Clarabel alone, from its start
+    /// (an interior-point method has no warm start); counted as part of that solve.
+    pub(crate) fn solve_cold(&mut self) -> QpOutcome {
+        let solves = self.solves;
+        let outcome = self.solve_clarabel(Instant::now());
+        self.solves = solves;
+        outcome
+    }
+
+    fn solve_clarabel(&mut self, start: Instant) -> QpOutcome {
         let (outcome, iters) = self.plain.solve(&self.settings);
+        self.finish_clarabel(start, iters, outcome)
+    }
+
+    /// Takes Clarabel's solution of the plain QP and predicts the next active set from it.
+    fn finish_clarabel(&mut self, start: Instant, iters: usize, outcome: QpOutcome) -> QpOutcome {
         if outcome == QpOutcome::Solved {
             let sol = self.plain.solver.as_ref().map(|s| &s.solution);
             if let Some(sol) = sol {
@@ -388,7 +441,8 @@ impl QpSubproblem {
         self.elapsed += start.elapsed();
         self.iterations += iters;
         self.solves += 1;
-        if outcome == QpOutcome::Solved && !self.d.iter().chain(&self.z).all(|v| v.is_finite()) {
+        let has_point = matches!(outcome, QpOutcome::Solved | QpOutcome::Unfinished);
+        if has_point && !self.d.iter().chain(&self.z).all(|v| v.is_finite()) {
             return QpOutcome::Failed;
         }
         outcome
@@ -565,5 +619,84 @@ impl ClarabelQp {
                 (QpOutcome::Failed, 0)
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `min 1/2 d'diag(1, 2, 3)d + (1, -1, 0.5)'d` subject to `d0 + d1 + d2 = 1`,
+    /// `d1 - d0 <= 0.5` and `-1 <= d <= 1`, at the linearisation point 0.
+    fn small_qp() -> QpSubproblem {
+        let inf = f64::INFINITY;
+        let layout = Layout::new(&[-1.0; 3], &[1.0; 3], &[1.0, -inf], &[1.0, 0.5], 3, 2).unwrap();
+        let (jac_rows, jac_cols) = (vec![0, 0, 0, 1, 1], vec![0, 1, 2, 0, 1]);
+        let a = constraint_matrix(&layout, &jac_rows, &jac_cols);
+        let mut qp = QpSubproblem::new(
+            &layout,
+            vec![0, 1, 2, 3],
+            vec![0, 1, 2],
+            a,
+            &SqpSettings::default(),
+        );
+        qp.set_jacobian(&[1.0, 1.0, 1.0, -1.0, 1.0]);
+        qp.p_values_mut().copy_from_slice(&[1.0, 2.0, 3.0]);
+        layout.fill_rhs(&[0.0, 0.0], &[0.0; 3], qp.b_mut());
+        qp.linear_parts().2.copy_from_slice(&[1.0, -1.0, 0.5]);
+        qp.start_solve();
+        qp
+    }
+
+    /// The largest residual of `P d + q + A'z = 0`.
+    fn stationarity(qp: &QpSubproblem) -> f64 {
+        let (d, z) = (qp.step(), qp.duals());
+        let mut r = qp.plain.q.clone();
+        for (col, rc) in r.iter_mut().enumerate() {
+            *rc += qp.plain.p.nzval[col] * d[col];
+            for k in qp.plain.a.colptr[col]..qp.plain.a.colptr[col + 1] {
+                *rc += qp.plain.a.nzval[k] * z[qp.plain.a.rowval[k]];
+            }
+        }
+        r.iter().fold(0.0_f64, |m, v| m.max(v.abs()))
+    }
+
+    #[test]
+    fn a_capped_solve_stops_unfinished_and_the_cold_solve_finishes_it() {
+        let mut reference = small_qp();
+        assert_eq!(reference.solve(), QpOutcome::Solved);
+        assert!(stationarity(&reference) < 1e-8);
+        let (d, z) = (reference.step().to_vec(), reference.duals().to_vec());
+        // Both rows bind (without the inequality d1 - d0 would be 23/22): on them
+        // d = (d0, d0 + 0.5, 0.5 - 2 d0), and the objective's derivative 15 d0 - 3 vanishes.
+        let binding = [0.2, 0.7, 0.1];
+        assert!(
+            d.iter().zip(binding).all(|(a, b)| (a - b).abs() < 1e-7),
+            "{d:?}"
+        );
+
+        let mut capped = small_qp();
+        assert_eq!(capped.solve_within(Some(1)), QpOutcome::Unfinished);
+        assert!(capped.step().iter().all(|v| v.is_finite()));
+        assert_eq!(capped.solve_cold(), QpOutcome::Solved);
+        assert_eq!(capped.solves, 1, "the cold solve continues the capped one");
+        for (a, b) in capped
+            .step()
+            .iter()
+            .zip(&d)
+            .chain(capped.duals().iter().zip(&z))
+        {
+            assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+        }
+
+        let mut generous = small_qp();
+        assert_eq!(generous.solve_within(Some(1000)), QpOutcome::Solved);
+        assert!(max_diff(generous.step(), &d) < 1e-12);
+    }
+
+    fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+        a.iter()
+            .zip(b)
+            .fold(0.0_f64, |m, (x, y)| m.max((x - y).abs()))
     }
 }

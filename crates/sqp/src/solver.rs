@@ -72,6 +72,13 @@ const RESTORATION_REDUCTION: f64 = 0.5;
 /// At an infeasible iterate, a regular QP whose multipliers exceed this in magnitude
 /// starts (or continues) the restoration phase: its linearisation is nearly degenerate.
 const RESTORATION_MULTIPLIER_LIMIT: f64 = 1e4;
+/// Clarabel iterations after which a regular QP at an infeasible iterate is stopped to see
+/// whether its multipliers already exceed [`RESTORATION_MULTIPLIER_LIMIT`] (then the
+/// restoration phase starts, as it would after the full solve); otherwise it is solved to
+/// the end. Regular QPs took 13 to 34 Clarabel iterations on two_obstacles_bounds from the
+/// linear guess, the nearly degenerate ones up to 200, with multipliers of 1e10 from
+/// iteration 40 on.
+const DEGENERACY_SCREEN_ITERATIONS: usize = 40;
 /// Weight `zeta` of the proximal term `zeta/2 |d|^2` of the restoration QP: it bounds the
 /// step where the linearisation is degenerate (1 gave steps too short to restore
 /// one_obstacle from zero).
@@ -271,6 +278,10 @@ fn is_negligible(d: &[f64], y: &[f64]) -> bool {
     let y_max = y.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
     d.iter()
         .all(|v| v.abs() <= 10.0 * f64::EPSILON * (1.0 + y_max))
+}
+
+fn max_abs(v: &[f64]) -> f64 {
+    v.iter().fold(0.0_f64, |m, x| m.max(x.abs()))
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -719,14 +730,31 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
     /// multipliers and updates the penalty.
     fn direction(&mut self, force_elastic: bool) -> Direction {
         self.load_linearization(false);
+        // At an infeasible iterate a QP with huge multipliers starts the restoration phase,
+        // and Clarabel's iterate after a few dozen iterations shows them already.
+        let screen = self.settings.globalization.has_restoration()
+            && self.layout.max_violation(&self.g) > self.settings.tol;
+        let outcome = match self
+            .qp
+            .solve_within(screen.then_some(DEGENERACY_SCREEN_ITERATIONS))
+        {
+            QpOutcome::Unfinished => {
+                self.load_qp_multipliers();
+                if max_abs(&self.lambda_qp) > RESTORATION_MULTIPLIER_LIMIT {
+                    return Direction::Restore { degenerate: true };
+                }
+                self.qp.solve_cold()
+            }
+            outcome => outcome,
+        };
         let elastic = force_elastic
-            || match self.qp.solve() {
+            || match outcome {
                 QpOutcome::Solved => false,
                 QpOutcome::Infeasible if self.settings.globalization.has_restoration() => {
                     return Direction::Restore { degenerate: false }
                 }
                 QpOutcome::Infeasible => true,
-                QpOutcome::Failed => return Direction::Retry,
+                QpOutcome::Failed | QpOutcome::Unfinished => return Direction::Retry,
             };
         let mut stalled = false;
         if elastic {
@@ -739,16 +767,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         if stalled && is_negligible(&self.d, &self.y) {
             return Direction::Infeasible;
         }
-        self.z_rows.copy_from_slice(self.qp.duals());
-        self.s_rows.copy_from_slice(self.qp.slacks());
-        let (a, b) = self.qp.constraints();
-        self.hessian.correct_duals(a, &self.d, b, &mut self.z_rows);
-        self.layout.multipliers(
-            &self.z_rows,
-            &mut self.lambda_qp,
-            &mut self.z_lo_qp,
-            &mut self.z_hi_qp,
-        );
+        self.load_qp_multipliers();
         let grad_d = dot(&self.grad, &self.d);
         self.jac.mul(&self.jac_vals, &self.d, &mut self.jd);
         let theta_lin = linearized_violation(&self.layout, &self.g, &self.jd);
@@ -771,7 +790,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                 .augmentation_curvature(self.qp.constraints().0, &self.d))
         .max(0.0);
         if !elastic {
-            let lambda_max = self.lambda_qp.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+            let lambda_max = max_abs(&self.lambda_qp);
             if self.settings.globalization.has_restoration()
                 && lambda_max > RESTORATION_MULTIPLIER_LIMIT
                 && self.layout.max_violation(&self.g) > self.settings.tol
@@ -830,6 +849,22 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             elastic,
             stalled,
         }
+    }
+
+    /// The multipliers of the QP's solution (its duals, slacks and the multipliers in the
+    /// NLP's terms, with the augmentation's correction) for the step in `d`.
+    fn load_qp_multipliers(&mut self) {
+        self.z_rows.copy_from_slice(self.qp.duals());
+        self.s_rows.copy_from_slice(self.qp.slacks());
+        let (a, b) = self.qp.constraints();
+        self.hessian
+            .correct_duals(a, self.qp.step(), b, &mut self.z_rows);
+        self.layout.multipliers(
+            &self.z_rows,
+            &mut self.lambda_qp,
+            &mut self.z_lo_qp,
+            &mut self.z_hi_qp,
+        );
     }
 
     /// Elastic mode (Byrd, Nocedal & Waltz's steering rule): the reduction of the
