@@ -152,8 +152,8 @@ macro_rules! operations {
 /// 2.6 at 8, 1.7 at 16, 1.4 at 32).
 pub const LANES: usize = 16;
 
-/// The lanes of the last, partial groups of points (fewer repeated points).
-const TAIL_LANES: usize = 4;
+/// The narrower groups for the last points of [`Tape::eval_many`] (fewer repeated points).
+const TAIL_LANES: [usize; 2] = [4, 8];
 
 /// One argument of [`Tape::eval_many`] for every point: point `p`'s vector starts at
 /// `data[offset + p * stride]` (`stride = 0`: the same vector for every point).
@@ -232,7 +232,7 @@ thread_local! {
     /// The register file, shared by every tape evaluated on this thread (grown on demand,
     /// so evaluations allocate nothing once it is large enough).
     static REGISTERS: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
-    /// The register file of [`Tape::eval_many`], `LANES` values per register (read as
+    /// The register file of [`Tape::eval_many`], `LANES` values per register (read with
     /// `TAIL_LANES` values per register for the last points).
     static LANE_REGISTERS: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
 }
@@ -416,10 +416,22 @@ impl Tape {
                 let points = std::array::from_fn(|l| p0 + l);
                 run_lanes(&self.code, regs, args, outs, &self.outputs, points);
             }
-            // Lanes past the last point repeat it (and rewrite its identical outputs).
-            let (regs, _) = w.as_chunks_mut::<TAIL_LANES>();
-            for p0 in (wide..count).step_by(TAIL_LANES) {
-                let points = std::array::from_fn(|l| (p0 + l).min(count - 1));
+            // The last points run as one group of the fewest lanes that holds them (a group
+            // costs about its dispatch at these widths); lanes past the last point repeat it
+            // (and rewrite its identical outputs).
+            let rest = count - wide;
+            let last = |l: usize| (wide + l).min(count - 1);
+            if rest > TAIL_LANES[1] {
+                let (regs, _) = w.as_chunks_mut::<LANES>();
+                let points = std::array::from_fn(last);
+                run_lanes(&self.code, regs, args, outs, &self.outputs, points);
+            } else if rest > TAIL_LANES[0] {
+                let (regs, _) = w.as_chunks_mut::<{ TAIL_LANES[1] }>();
+                let points = std::array::from_fn(last);
+                run_lanes(&self.code, regs, args, outs, &self.outputs, points);
+            } else if rest > 0 {
+                let (regs, _) = w.as_chunks_mut::<{ TAIL_LANES[0] }>();
+                let points = std::array::from_fn(last);
                 run_lanes(&self.code, regs, args, outs, &self.outputs, points);
             }
         });
@@ -463,19 +475,22 @@ mod tests {
     fn many_points_equal_single_evaluations() {
         let (code, consts) = sample();
         let tape = Tape::new(&code, &consts, 2, &[2], &[1]).unwrap();
-        // points (x0, x1) interleaved with a padding entry: stride 3, offset 1
-        let data: Vec<f64> = (0..3 * 7).map(|i| 0.1 * i as f64 - 0.8).collect();
-        let mut many = vec![f64::NAN; 7];
-        let arg = Strided {
-            data: &data,
-            offset: 1,
-            stride: 3,
-        };
-        tape.eval_many(7, &[arg], &mut [&mut many]);
-        for (p, got) in many.iter().enumerate() {
-            let mut one = [0.0];
-            tape.eval(&[&data[1 + 3 * p..3 + 3 * p]], &mut [&mut one]);
-            assert_eq!(*got, one[0]);
+        // every way the last points are grouped: 4, 8 or 16 lanes, after full groups or not
+        for count in [1, 3, 7, 13, 16, 21, 29] {
+            // points (x0, x1) interleaved with a padding entry: stride 3, offset 1
+            let data: Vec<f64> = (0..3 * count).map(|i| 0.1 * i as f64 - 0.8).collect();
+            let mut many = vec![f64::NAN; count];
+            let arg = Strided {
+                data: &data,
+                offset: 1,
+                stride: 3,
+            };
+            tape.eval_many(count, &[arg], &mut [&mut many]);
+            for (p, got) in many.iter().enumerate() {
+                let mut one = [0.0];
+                tape.eval(&[&data[1 + 3 * p..3 + 3 * p]], &mut [&mut one]);
+                assert_eq!(*got, one[0], "{count} points, point {p}");
+            }
         }
     }
 

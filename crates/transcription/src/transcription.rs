@@ -38,15 +38,13 @@ struct Scratch {
     mid_f: Vec<f64>,
     /// Jacobians at the midpoints.
     mid_jac: Vec<f64>,
-    /// Local dense defect Jacobian, `nx x W` (Euler, trapezoidal). Hermite-Simpson keeps
-    /// the same room for the products of the midpoint Jacobian's state columns with both
-    /// node Jacobians and with `f_k - f_{k+1}` (`nx x nz`, `nx x nz`, `nx`).
+    /// Local dense defect Jacobian, `nx x W`.
     local_jac: Vec<f64>,
     /// Local dense Lagrangian Hessian, `W x W`.
     local_hess: Vec<f64>,
-    /// `C = d(x_c, u_c)/d(z_k, z_{k+1}, dT)`, column-major (`W` columns of `nz`).
+    /// `C = d(x_c, u_c)/d(z_k, z_{k+1}, dT)`, row-major (`nz` rows of `W`).
     c: Vec<f64>,
-    /// `H_g C`, column-major.
+    /// `(4 dT/6) H_g C`, row-major.
     hc: Vec<f64>,
     /// Model Hessian buffer, `nz x nz`.
     hz: Vec<f64>,
@@ -138,6 +136,9 @@ pub struct Transcription {
     /// Structural entries `(i, q)` of the model Jacobian's state columns (`q < nx`): the
     /// terms of `J_c C` (Hermite-Simpson).
     jac_state_entries: Vec<(usize, usize)>,
+    /// Per state row `q` of the model Jacobian, the span `lo..hi` of its structural
+    /// columns.
+    jac_row_span: Vec<(usize, usize)>,
     hess_rows: Vec<usize>,
     hess_cols: Vec<usize>,
     /// Lower-triangle entries `(i, j)` of a node block (`nz x nz`).
@@ -150,9 +151,9 @@ pub struct Transcription {
     interval_hess_map: Vec<usize>,
     /// Structurally non-zero rows of each column of `C` (Hermite-Simpson).
     c_cols: Vec<Vec<usize>>,
-    /// Structurally non-zero rows of each column of the midpoint's `H_g` (model Hessian
-    /// plus cost diagonal).
-    hg_cols: Vec<Vec<usize>>,
+    /// Structural entries `(q, r)` of the midpoint's `H_g` (model Hessian plus cost
+    /// diagonal), both triangles (Hermite-Simpson).
+    hg_entries: Vec<(usize, usize)>,
     /// The goal components imposed at the last node (the others are free).
     fixed_goal: Vec<usize>,
     /// Structure and scratch space of the terminal cost and path constraints.
@@ -187,6 +188,7 @@ impl Transcription {
             jac_cols: vec![],
             defect_entries: vec![],
             jac_state_entries: vec![],
+            jac_row_span: vec![],
             hess_rows: vec![],
             hess_cols: vec![],
             node_hess_entries: vec![],
@@ -194,7 +196,7 @@ impl Transcription {
             interval_hess_entries: vec![],
             interval_hess_map: vec![],
             c_cols: vec![],
-            hg_cols: vec![],
+            hg_entries: vec![],
             fixed_goal: problem.fixed_goal(),
             blocks: TermBlocks::default(),
             scratch: Scratch::default(),
@@ -207,9 +209,18 @@ impl Transcription {
             .flat_map(|i| (0..nx).map(move |q| (i, q)))
             .filter(|&(i, q)| jac_pattern[i * nz + q])
             .collect();
+        t.jac_row_span = (0..nx)
+            .map(|q| {
+                let cols: Vec<usize> = (0..nz).filter(|&j| jac_pattern[q * nz + j]).collect();
+                match (cols.first(), cols.last()) {
+                    (Some(&lo), Some(&hi)) => (lo, hi + 1),
+                    _ => (0, 0),
+                }
+            })
+            .collect();
         t.node_hess_entries = t.node_hessian_pattern();
         t.interval_hess_entries = t.interval_hessian_pattern();
-        (t.c_cols, t.hg_cols) = t.midpoint_product_columns();
+        (t.c_cols, t.hg_entries) = t.midpoint_product_columns();
         let shape = Shape {
             nx,
             nz,
@@ -478,10 +489,10 @@ impl Transcription {
         }
     }
 
-    /// For `C' H_g C` and `J_c C` over structural non-zeros only: the non-zero rows of each
-    /// column of `C` and of the midpoint's `H_g` (model Hessian plus cost diagonal); empty
-    /// except for Hermite-Simpson.
-    fn midpoint_product_columns(&self) -> (Vec<Vec<usize>>, Vec<Vec<usize>>) {
+    /// For `C' H_g C` over structural non-zeros only: the non-zero rows of each column of
+    /// `C` and the structural entries of the midpoint's `H_g` (model Hessian plus cost
+    /// diagonal); empty except for Hermite-Simpson.
+    fn midpoint_product_columns(&self) -> (Vec<Vec<usize>>, Vec<(usize, usize)>) {
         if self.scheme != Scheme::HermiteSimpson {
             return (vec![], vec![]);
         }
@@ -492,10 +503,11 @@ impl Transcription {
         let c_cols = (0..w)
             .map(|l| (0..nz).filter(|&q| c[q * w + l]).collect())
             .collect();
-        let hg_cols = (0..nz)
-            .map(|q| (0..nz).filter(|&i| hg[i * nz + q]).collect())
+        let hg_entries = (0..nz)
+            .flat_map(|q| (0..nz).map(move |r| (q, r)))
+            .filter(|&(q, r)| hg[q * nz + r])
             .collect();
-        (c_cols, hg_cols)
+        (c_cols, hg_entries)
     }
 
     /// Structural pattern (`nz x nz`) of the midpoint's `H_g`: the model Hessian, the cost
@@ -862,7 +874,7 @@ fn violation(lo: f64, v: f64, hi: f64) -> f64 {
 
 /// Pulls a gradient `gc` with respect to the midpoint `(x_c, u_c)` of interval `k` back to
 /// the local variables `(z_k, z_{k+1}, dT)`: `out = C^T gc`, using the node values `f` and
-/// Jacobians `jac` (`C` is never formed here).
+/// Jacobians `jac` (`C` is never formed here; the products go by the Jacobians' rows).
 #[allow(clippy::too_many_arguments)]
 fn pullback(
     nx: usize,
@@ -876,18 +888,25 @@ fn pullback(
 ) {
     let ja = &jac[k * nx * nz..(k + 1) * nx * nz];
     let jb = &jac[(k + 1) * nx * nz..(k + 2) * nx * nz];
+    let (oa, rest) = out.split_at_mut(nz);
+    let (ob, od) = rest.split_at_mut(nz);
     for j in 0..nz {
-        let half = 0.5 * gc[j];
-        let (mut ta, mut tb) = (0.0, 0.0);
-        for i in 0..nx {
-            ta += gc[i] * ja[i * nz + j];
-            tb += gc[i] * jb[i * nz + j];
-        }
-        out[j] = half + dt / 8.0 * ta;
-        out[nz + j] = half - dt / 8.0 * tb;
+        oa[j] = 0.5 * gc[j];
+        ob[j] = 0.5 * gc[j];
+    }
+    for i in 0..nx {
+        add_scaled(oa, dt / 8.0 * gc[i], &ja[i * nz..(i + 1) * nz]);
+        add_scaled(ob, -dt / 8.0 * gc[i], &jb[i * nz..(i + 1) * nz]);
     }
     let (fa, fb) = (&f[k * nx..(k + 1) * nx], &f[(k + 1) * nx..(k + 2) * nx]);
-    out[2 * nz] = (0..nx).map(|i| gc[i] * (fa[i] - fb[i])).sum::<f64>() / 8.0;
+    od[0] = (0..nx).map(|i| gc[i] * (fa[i] - fb[i])).sum::<f64>() / 8.0;
+}
+
+/// `out += a * x`, elementwise.
+fn add_scaled(out: &mut [f64], a: f64, x: &[f64]) {
+    for (o, &v) in out.iter_mut().zip(x) {
+        *o += a * v;
+    }
 }
 
 /// The running cost at `z`: `x'Qx + u'Ru` plus the general `L(x, u)`, if any.
@@ -1116,17 +1135,21 @@ impl Nlp for Transcription {
                 &s.jac[(k + 1) * nx * nz..(k + 2) * nx * nz],
             );
             s.local_hess.iter_mut().for_each(|v| *v = 0.0);
-            // d/dz (alpha (-sigma'f + w psi)) at both ends: the (z, dT) cross terms.
+            let dt_row = (w - 1) * w;
+            // d/dz (alpha (-sigma'f + w psi)) at both ends: the (z, dT) cross terms. Products
+            // with the Jacobians go by rows (J' v = sum_i v_i J[i]), which vectorises.
             for (end, alpha, jac) in [(0usize, alpha_a, ja), (1, alpha_b, jb)] {
                 if alpha == 0.0 {
                     continue;
                 }
                 let z = &y[(k + end) * nz..(k + end + 1) * nz];
                 self.cost_gradient(z, &mut s.vz);
-                for j in 0..nz {
-                    let jt_sigma: f64 = (0..nx).map(|i| sigma[i] * jac[i * nz + j]).sum();
-                    s.local_hess[(w - 1) * w + end * nz + j] +=
-                        alpha * (obj_factor * s.vz[j] - jt_sigma);
+                let row = &mut s.local_hess[dt_row + end * nz..dt_row + (end + 1) * nz];
+                for (r, &g) in row.iter_mut().zip(&s.vz) {
+                    *r += alpha * obj_factor * g;
+                }
+                for i in 0..nx {
+                    add_scaled(row, -alpha * sigma[i], &jac[i * nz..(i + 1) * nz]);
                 }
                 for i in 0..nx {
                     s.mu[(k + end) * nx + i] -= alpha * dt * sigma[i];
@@ -1137,28 +1160,27 @@ impl Nlp for Transcription {
                 let zc = &s.mid_z[k * nz..(k + 1) * nz];
                 let jc = &s.mid_jac[k * nx * nz..(k + 1) * nx * nz];
                 self.cost_gradient(zc, &mut s.vz);
-                for j in 0..nz {
-                    let jt_sigma: f64 = (0..nx).map(|i| sigma[i] * jc[i * nz + j]).sum();
-                    s.vz[j] = obj_factor * s.vz[j] - jt_sigma;
+                s.vz.iter_mut().for_each(|g| *g *= obj_factor);
+                for i in 0..nx {
+                    add_scaled(&mut s.vz, -sigma[i], &jc[i * nz..(i + 1) * nz]);
                 }
                 let v = &s.vz[..nx];
                 for i in 0..nx {
                     s.mu[k * nx + i] += dt * dt / 12.0 * v[i];
                     s.mu[(k + 1) * nx + i] -= dt * dt / 12.0 * v[i];
                 }
-                for j in 0..nz {
-                    let (ta, tb): (f64, f64) = (0..nx)
-                        .map(|i| (v[i] * ja[i * nz + j], v[i] * jb[i * nz + j]))
-                        .fold((0.0, 0.0), |acc, t| (acc.0 + t.0, acc.1 + t.1));
-                    s.local_hess[(w - 1) * w + j] += dt / 12.0 * ta;
-                    s.local_hess[(w - 1) * w + nz + j] -= dt / 12.0 * tb;
+                let (row_a, row_b) = s.local_hess[dt_row..dt_row + 2 * nz].split_at_mut(nz);
+                for i in 0..nx {
+                    let a = dt / 12.0 * v[i];
+                    add_scaled(row_a, a, &ja[i * nz..(i + 1) * nz]);
+                    add_scaled(row_b, -a, &jb[i * nz..(i + 1) * nz]);
                 }
                 // (4/6)(e_dT grad G' + grad G e_dT'), grad G = C' gc.
                 pullback(nx, nz, &s.f, &s.jac, k, dt, &s.vz, &mut s.vw);
                 for l in 0..w - 1 {
-                    s.local_hess[(w - 1) * w + l] += 4.0 / 6.0 * s.vw[l];
+                    s.local_hess[dt_row + l] += 4.0 / 6.0 * s.vw[l];
                 }
-                s.local_hess[(w - 1) * w + w - 1] += 2.0 * 4.0 / 6.0 * s.vw[w - 1];
+                s.local_hess[dt_row + w - 1] += 2.0 * 4.0 / 6.0 * s.vw[w - 1];
                 // (4 dT/6) C' H_g(c) C, H_g(c) = H(-sigma'f)(c) + w 2 diag(Q, R).
                 s.hz.copy_from_slice(&s.mid_hess[k * nz * nz..(k + 1) * nz * nz]);
                 for i in 0..nz {
@@ -1168,25 +1190,34 @@ impl Nlp for Transcription {
                 self.problem
                     .terms
                     .add_running_hessian(zc, obj_factor, &mut s.hz);
-                // Only the structural entries of C' H_g C, over the structural non-zeros of
-                // C and H_g (C is half identity, plus node Jacobian rows for the states).
+                // (4 dT/6) C' H_g C by rows, SIMD-friendly: T = (4 dT/6) H_g C over H_g's
+                // structural entries (a row of C is dense over the interval for a state, two
+                // halves for an input), then the lower triangle's row a gathers
+                // C[q][a] T[q][..=a] over the non-zeros of C's column a.
                 let mut c = std::mem::take(&mut s.c);
                 self.fill_c(&s, k, dt, &mut c);
+                let scale = 4.0 / 6.0 * dt;
                 s.hc.iter_mut().for_each(|v| *v = 0.0);
-                for l in 0..w {
-                    let hc = &mut s.hc[l * nz..(l + 1) * nz];
-                    for &q in &self.c_cols[l] {
-                        let cq = c[l * nz + q];
-                        for &i in &self.hg_cols[q] {
-                            hc[i] += s.hz[i * nz + q] * cq;
+                for &(q, r) in &self.hg_entries {
+                    let h = scale * s.hz[q * nz + r];
+                    let tq = &mut s.hc[q * w..(q + 1) * w];
+                    if r < nx {
+                        for (t, &cr) in tq.iter_mut().zip(&c[r * w..(r + 1) * w]) {
+                            *t += h * cr;
                         }
+                    } else {
+                        tq[r] += 0.5 * h;
+                        tq[nz + r] += 0.5 * h;
                     }
                 }
-                let scale = 4.0 / 6.0 * dt;
-                for &(a, b) in &self.interval_hess_entries {
-                    let (ca, hcb) = (&c[a * nz..(a + 1) * nz], &s.hc[b * nz..(b + 1) * nz]);
-                    let v: f64 = self.c_cols[a].iter().map(|&q| ca[q] * hcb[q]).sum();
-                    s.local_hess[a * w + b] += scale * v;
+                for a in 0..w {
+                    let row = &mut s.local_hess[a * w..a * w + a + 1];
+                    for &q in &self.c_cols[a] {
+                        let cqa = c[q * w + a];
+                        for (v, &t) in row.iter_mut().zip(&s.hc[q * w..q * w + a + 1]) {
+                            *v += cqa * t;
+                        }
+                    }
                 }
                 s.c = c;
             }
@@ -1230,65 +1261,80 @@ impl Nlp for Transcription {
 
 impl Transcription {
     /// Interval `k`'s Hermite-Simpson defect Jacobian on its structural entries, into
-    /// `out`: `(-I | I | 0)`, `-dT/6 (J_k | J_{k+1} | 0)` and the dT column, and
-    /// `-(4 dT/6) J_c C` through the midpoint. `C` is used in its block form,
+    /// `out`, through the dense local block `d` (`nx x W`, see `Scratch::local_jac`):
+    /// `(-I | I | 0)`, `-dT/6 (J_k | J_{k+1} | 0)` and the dT column, and `-(4 dT/6) J_c C`
+    /// through the midpoint. `C` is used in its block form,
     /// `C = (E/2 + dT/8 J_k | E/2 - dT/8 J_{k+1} | (f_k - f_{k+1})/8)` with the `J` and `f`
-    /// terms in the state rows only, so `J_c C` needs only the products of `J_c`'s
-    /// structural state columns with the node Jacobians, into `prod` (see
-    /// `Scratch::local_jac`).
-    fn hermite_simpson_defect_values(&self, k: usize, dt: f64, prod: &mut [f64], out: &mut [f64]) {
+    /// terms in the state rows only, so `J_c C` needs the products of `J_c`'s structural
+    /// state columns with the node Jacobians' rows, each over that row's span of
+    /// structural columns.
+    fn hermite_simpson_defect_values(&self, k: usize, dt: f64, d: &mut [f64], out: &mut [f64]) {
         let (nx, nz, s) = (self.nx, self.nz, &self.scratch);
+        let w = 2 * nz + 1;
         let (b, r) = (nx * nz, nx);
         let (ja, jb) = (&s.jac[k * b..(k + 1) * b], &s.jac[(k + 1) * b..(k + 2) * b]);
         let jc = &s.mid_jac[k * b..(k + 1) * b];
         let (fa, fb) = (&s.f[k * r..(k + 1) * r], &s.f[(k + 1) * r..(k + 2) * r]);
         let fc = &s.mid_f[k * r..(k + 1) * r];
-        let (pa, rest) = prod.split_at_mut(nx * nz);
-        let (pb, pd) = rest.split_at_mut(nx * nz);
-        pa.iter_mut().for_each(|v| *v = 0.0);
-        pb.iter_mut().for_each(|v| *v = 0.0);
-        pd.iter_mut().for_each(|v| *v = 0.0);
-        for &(i, q) in &self.jac_state_entries {
-            let a = jc[i * nz + q];
-            let (ra, rb) = (&ja[q * nz..(q + 1) * nz], &jb[q * nz..(q + 1) * nz]);
-            let (oa, ob) = (&mut pa[i * nz..(i + 1) * nz], &mut pb[i * nz..(i + 1) * nz]);
-            for j in 0..nz {
-                oa[j] += a * ra[j];
-                ob[j] += a * rb[j];
-            }
-            pd[i] += a * (fa[q] - fb[q]);
-        }
         let scale = 4.0 / 6.0 * dt;
+        for i in 0..nx {
+            let row = &mut d[i * w..(i + 1) * w];
+            let (ra, rb, rc) = (
+                &ja[i * nz..(i + 1) * nz],
+                &jb[i * nz..(i + 1) * nz],
+                &jc[i * nz..(i + 1) * nz],
+            );
+            let (left, right) = row.split_at_mut(nz);
+            for j in 0..nz {
+                left[j] = -dt / 6.0 * ra[j] - 0.5 * scale * rc[j];
+                right[j] = -dt / 6.0 * rb[j] - 0.5 * scale * rc[j];
+            }
+            left[i] -= 1.0;
+            right[i] += 1.0;
+            right[nz] = -(fa[i] + 4.0 * fc[i] + fb[i]) / 6.0;
+        }
+        let through = scale * dt / 8.0;
+        for &(i, q) in &self.jac_state_entries {
+            let a = through * jc[i * nz + q];
+            let (lo, hi) = self.jac_row_span[q];
+            let row = &mut d[i * w..(i + 1) * w];
+            let (ra, rb) = (&ja[q * nz + lo..q * nz + hi], &jb[q * nz + lo..q * nz + hi]);
+            for (v, &x) in row[lo..hi].iter_mut().zip(ra) {
+                *v -= a * x;
+            }
+            for (v, &x) in row[nz + lo..nz + hi].iter_mut().zip(rb) {
+                *v += a * x;
+            }
+            row[w - 1] -= scale / 8.0 * jc[i * nz + q] * (fa[q] - fb[q]);
+        }
         for (v, &(i, l)) in out.iter_mut().zip(&self.defect_entries) {
-            let unit = |j: usize| if i == j { 1.0 } else { 0.0 };
-            *v = if l < nz {
-                let e = i * nz + l;
-                -unit(l) - dt / 6.0 * ja[e] - scale * (0.5 * jc[e] + dt / 8.0 * pa[e])
-            } else if l < 2 * nz {
-                let e = i * nz + l - nz;
-                unit(l - nz) - dt / 6.0 * jb[e] - scale * (0.5 * jc[e] - dt / 8.0 * pb[e])
-            } else {
-                -(fa[i] + 4.0 * fc[i] + fb[i]) / 6.0 - scale * pd[i] / 8.0
-            };
+            *v = d[i * w + l];
         }
     }
 
-    /// The explicit `C = d(x_c, u_c)/d(z_k, z_{k+1}, dT)` of interval `k`, column-major
-    /// (`W` columns of `nz`), into `c`, from the node values in `s`.
+    /// The explicit `C = d(x_c, u_c)/d(z_k, z_{k+1}, dT)` of interval `k`, row-major
+    /// (`nz` rows of `W`), into `c`, from the node values in `s`: a state row is
+    /// `(e_i/2 + dT/8 J_k[i] | e_i/2 - dT/8 J_{k+1}[i] | (f_k[i] - f_{k+1}[i])/8)`, an
+    /// input row `(e_i/2 | e_i/2 | 0)`.
     fn fill_c(&self, s: &Scratch, k: usize, dt: f64, c: &mut [f64]) {
         let (nx, nz) = (self.nx, self.nz);
         let w = 2 * nz + 1;
+        let (ja, jb) = (
+            &s.jac[k * nx * nz..(k + 1) * nx * nz],
+            &s.jac[(k + 1) * nx * nz..(k + 2) * nx * nz],
+        );
         c.iter_mut().for_each(|v| *v = 0.0);
         for i in 0..nz {
-            c[i * nz + i] = 0.5;
-            c[(nz + i) * nz + i] = 0.5;
-        }
-        for i in 0..nx {
-            for j in 0..nz {
-                c[j * nz + i] += dt / 8.0 * s.jac[(k * nx + i) * nz + j];
-                c[(nz + j) * nz + i] -= dt / 8.0 * s.jac[((k + 1) * nx + i) * nz + j];
+            let row = &mut c[i * w..(i + 1) * w];
+            if i < nx {
+                for j in 0..nz {
+                    row[j] = dt / 8.0 * ja[i * nz + j];
+                    row[nz + j] = -dt / 8.0 * jb[i * nz + j];
+                }
+                row[w - 1] = (s.f[k * nx + i] - s.f[(k + 1) * nx + i]) / 8.0;
             }
-            c[(w - 1) * nz + i] = (s.f[k * nx + i] - s.f[(k + 1) * nx + i]) / 8.0;
+            row[i] += 0.5;
+            row[nz + i] += 0.5;
         }
     }
 }
