@@ -9,8 +9,9 @@ Each replan builds the task anew (a small Python and Rust object) and re-makes t
 transcription with its values, keeping its sparsity patterns (`setup_time` of each plan
 is that cost); it starts from the previous plan shifted to the new time: its own
 interpolant sampled over the new horizon, dT included, with node 0 at `x_now`, and from
-the previous multipliers (and the SQP's working set) when the constraint rows keep their
-layout (the nodes and the number of obstacles stay the same). The SQP solver lives as
+the previous multipliers (and the SQP's working set), moved to the new nodes in the same
+way (`dual_shift`), when the constraint rows keep their layout (the nodes and the number
+of obstacles stay the same). The SQP solver lives as
 long as the Replanner and keeps its patterns and symbolic factorisations.
 """
 
@@ -24,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from ._validate import as_float_array, choice, finite, vector
+from .dual_shift import GridLayout, grid_layout, shift_duals
 from .problem import Problem, _check_within
 from .solution import Solution
 from .solve import checked_settings, solve_transcribed, warm_duals
@@ -125,6 +127,8 @@ class Replanner:
         self.history: list[ReplanStep] = []
         self._t_last: float | None = None
         self._tr: Any = None
+        # The grid layout of the rows and variables, for the current structure key.
+        self._layouts: dict[Any, tuple[GridLayout, GridLayout]] = {}
         # The SQP keeps its patterns, factorisations and QP solvers between replans.
         self._sqp = (
             reusable_solver(self.tol, self.max_iter, self.options) if solver == "sqp" else None
@@ -164,11 +168,11 @@ class Replanner:
             y0 = np.asarray(tr.initial_guess("linear"))
             duals, init_name, note = None, "linear", ""
         else:
-            y0 = self._shifted(prev, t_now - self.t_plan, problem, x_now)
-            off_plan = bool(
-                np.max(np.abs(x_now - prev.interpolate(t_now - self.t_plan)[0][0])) > OFF_PLAN
-            )
-            duals, note = self._duals(prev, tr, off_plan)
+            elapsed = t_now - self.t_plan
+            ts = self._shifted_times(prev, elapsed, problem)
+            y0 = self._shifted(prev, ts, x_now)
+            off_plan = bool(np.max(np.abs(x_now - prev.interpolate(elapsed)[0][0])) > OFF_PLAN)
+            duals, note = self._duals(prev, tr, off_plan, ts if elapsed > 0 else None)
             init_name = "replan"
         rti = self.mode == "rti" and prev is not None
         sol = solve_transcribed(
@@ -213,7 +217,7 @@ class Replanner:
             raise ValueError("continuation: no plan yet (call replan first)")
         x_now = vector(x_now, "x_now", self.problem.model.nx)
         problem = self._problem_at(float(t_now), x_now)
-        y = self._shifted(prev, float(t_now) - t_plan, problem, x_now)
+        y = self._shifted(prev, self._shifted_times(prev, float(t_now) - t_plan, problem), x_now)
         tr = self._transcribe(problem)
         sol = Solution(
             problem=problem,
@@ -258,34 +262,51 @@ class Replanner:
             t_init = min(max(t_init - elapsed, t_bounds[0]), t_bounds[1])
         return p.replace(x_init=x_now, obstacles=self.obstacles, t_bounds=t_bounds, t_init=t_init)
 
-    def _shifted(
-        self, prev: Solution, elapsed: float, problem: Problem, x_now: np.ndarray
-    ) -> np.ndarray:
-        """The previous plan from `elapsed` on, through its interpolant, on this replan's
-        nodes: over its remaining duration (shrinking) or its whole duration with the end
-        state held (receding); dT within the new bounds and node 0 at `x_now`."""
+    def _shifted_times(self, prev: Solution, elapsed: float, problem: Problem) -> np.ndarray:
+        """The times of the previous plan at which this replan's nodes lie: from `elapsed`
+        over its remaining duration (shrinking) or its whole duration (receding), within
+        the new duration bounds."""
         lo, hi = problem.t_bounds
         if self.horizon == "shrinking":
             duration = float(np.clip(prev.T - elapsed, lo, hi))
         else:
             duration = float(np.clip(prev.T, lo, hi))
-        ts = elapsed + np.linspace(0.0, duration, self.nodes)
+        return elapsed + np.linspace(0.0, duration, self.nodes)
+
+    def _shifted(self, prev: Solution, ts: np.ndarray, x_now: np.ndarray) -> np.ndarray:
+        """The previous plan at the times `ts` through its interpolant (past its end, its
+        end state held), as this replan's decision vector: node 0 at `x_now`, dT the new
+        node spacing."""
         xs, us = prev.interpolate(ts)
         xs[0] = x_now
-        return np.concatenate([np.hstack([xs, us]).ravel(), [duration / (self.nodes - 1)]])
+        return np.concatenate([np.hstack([xs, us]).ravel(), [(ts[-1] - ts[0]) / (self.nodes - 1)]])
 
-    def _duals(self, prev: Solution, tr: Any, off_plan: bool) -> tuple[Duals | None, str]:
-        """The previous plan's multipliers (and the SQP's working set), node by node, if
-        this NLP's rows are laid out as the previous one's; else None and why. When the
-        state is `off_plan` (a push), a converging SQP replan's working set drops the previous active
-        inequality rows: the path then touches the keep-out circles at other nodes, and a
-        row that leaves costs more iterations in the first working set (its convexification
-        holds the step to it) than the QP's own corrections take to add the rows that
-        enter (0.2 rad/s pushes, ballbot N = 50: 5.3 to 4 iterations; docs/replanning.md)."""
+    def _duals(
+        self, prev: Solution, tr: Any, off_plan: bool, ts: np.ndarray | None
+    ) -> tuple[Duals | None, str]:
+        """The previous plan's multipliers (and the SQP's working set) if this NLP's rows are
+        laid out as the previous one's, else None and why; moved to the new nodes, which
+        lie at the previous plan's times `ts` (None: the same nodes), by
+        `dual_shift.shift_duals`. When the state is `off_plan` (a push), a converging SQP
+        replan's working set drops the previous active inequality rows: the path then
+        touches the keep-out circles at other nodes, and a row that leaves costs more
+        iterations in the first working set (its convexification holds the step to it)
+        than the QP's own corrections take to add the rows that enter (0.2 rad/s pushes,
+        ballbot N = 50: 5.3 to 4 iterations; docs/replanning.md)."""
         duals, note = warm_duals(prev, tr, self.solver)
         if duals is None:
             return None, note
-        note = "primal-dual (the previous plan's point, shifted, and multipliers)"
+        note = "primal-dual (the previous plan's point and multipliers, shifted)"
+        if ts is not None:
+            key = tr.structure()
+            if key not in self._layouts:
+                self._layouts = {
+                    key: (
+                        grid_layout(tr.row_names(), self.nodes),
+                        grid_layout(tr.variable_names(), self.nodes),
+                    )
+                }
+            duals = shift_duals(duals, *self._layouts[key], ts, prev.dt)
         if off_plan and self.mode == "converge" and duals.working_set is not None:
             rows, variables = duals.working_set
             lo, hi = tr.constraint_bounds()
