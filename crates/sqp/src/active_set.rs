@@ -54,6 +54,15 @@ const REFINEMENT_TOL: f64 = 1e-13;
 /// A solve whose final relative residual exceeds this is rejected (singular `A_W`).
 const RESIDUAL_LIMIT: f64 = 1e-9;
 
+/// Factorisations an elastic solve may spend on its corrections before it gives up. A
+/// factorisation of the KKT matrix (which holds every row) costs about one interior-point
+/// iteration. Measured on the restoration QPs of one_obstacle from zero (N = 190, 195) and
+/// the quadrotor (N = 50, 75): the elastic solves that succeeded used at most 5, the ones
+/// that failed at the correction limit 10 to 16, as much as the interior-point solve they
+/// then fell back to; a budget of 6 kept every warm solve and saved 20 to 50
+/// factorisations per solve of the NLP, 4 lost some.
+const ELASTIC_FACTORIZATIONS: usize = 6;
+
 /// The QP data the active-set solve reads, borrowed from the QP subproblem.
 pub(crate) struct QpData<'a> {
     /// Upper triangle of `P`.
@@ -323,7 +332,8 @@ impl ActiveSetQp {
 
     /// Solves the elastic QP with penalty `nu` (relaxing the rows marked in `relaxable`) on
     /// the predicted row states, correcting them up to `max_changes` times (the primal-dual
-    /// active-set rule extended by the dual bound `nu`). On success `out` holds the step,
+    /// active-set rule extended by the dual bound `nu`) and with at most
+    /// [`ELASTIC_FACTORIZATIONS`] factorisations. On success `out` holds the step,
     /// the duals (`+-nu` on relaxed rows) and the slacks (zero on active and relaxed rows),
     /// and the final states become the next prediction. Returns false if no prediction
     /// exists or no state tried is optimal to `tol`.
@@ -341,8 +351,11 @@ impl ActiveSetQp {
         let mut solved = false;
         let mut active = vec![false; self.n_rows];
         let mut tried = Tried::default();
+        let factorizations = self.factorizations;
         for _ in 0..=max_changes {
-            if !tried.first_visit(states.as_slice()) {
+            if !tried.first_visit(states.as_slice())
+                || self.factorizations - factorizations >= ELASTIC_FACTORIZATIONS
+            {
                 break;
             }
             for (a, &state) in active.iter_mut().zip(&states) {
@@ -1161,6 +1174,46 @@ mod tests {
         assert!(
             repaired >= 5,
             "corrections repaired only {repaired} of 20 predictions"
+        );
+    }
+
+    #[test]
+    fn an_elastic_solve_stops_at_its_factorisation_budget() {
+        let (mut at_budget, mut solved) = (0, 0);
+        for seed in 0..20 {
+            let qp = random_infeasible_qp(800 + seed);
+            let (n, rows) = (qp.a.n, qp.a.m);
+            // Every correction refactorises (no Schur updates), from the optimal states of a
+            // QP with other right-hand sides: far from this one's.
+            let mut active_set = ActiveSetQp::new(&qp.p, &qp.a, qp.n_eq, 0);
+            let mut other = random_infeasible_qp(800 + seed);
+            let mut rng = Lcg(seed);
+            for b in other.b.iter_mut() {
+                *b += 0.5 * rng.next();
+            }
+            active_set.predicted_elastic = Some(clarabel_elastic(&other, 2.0).1);
+            let (mut d, mut z, mut s) = (vec![0.0; n], vec![0.0; rows], vec![0.0; rows]);
+            let mut out = QpSolution {
+                d: &mut d,
+                z: &mut z,
+                s: &mut s,
+            };
+            let soft: Vec<bool> = (0..rows).map(|r| relaxable(&qp, r)).collect();
+            let ok = active_set.solve_elastic(&data_of(&qp), (2.0, &soft), &mut out, 100, 1e-10);
+            assert!(
+                active_set.factorizations <= ELASTIC_FACTORIZATIONS,
+                "seed {seed}"
+            );
+            if ok {
+                assert!(l1_violation(&qp, 2.0, &d, &z) < 1e-9, "seed {seed}");
+                solved += 1;
+            } else {
+                at_budget += usize::from(active_set.factorizations == ELASTIC_FACTORIZATIONS);
+            }
+        }
+        assert!(
+            solved >= 1 && at_budget >= 1,
+            "{solved} solved, {at_budget} at the budget"
         );
     }
 
