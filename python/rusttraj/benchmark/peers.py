@@ -274,7 +274,7 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     CasADi's solve time over this solver's."""
     head = (
         "| task | scheme | N | init | solver | status | iter | setup s | solve s "
-        "| CasADi / this | callbacks | callback wrapping | objective |\n"
+        "| CasADi / this | callbacks | callback overhead | objective |\n"
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     )
     lines = [head]
