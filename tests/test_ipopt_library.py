@@ -101,6 +101,8 @@ def test_options_refused_when_the_solve_starts_are_an_error():
     # Accepted one by one, refused by IPOPT's set-up: no HSL library is installed here.
     with pytest.raises(ValueError, match=r"invalid_option.*print_level=5"):
         rt.solve(rt.tasks.ballbot("goto"), nodes=10, options={"linear_solver": "ma27"})
+    with pytest.raises(ValueError, match=r"invalid_option"):
+        rt.solve(rt.tasks.ballbot("goto"), nodes=10, options={"output_file": "/no/such/dir/x"})
 
 
 def test_library_paths_are_found():

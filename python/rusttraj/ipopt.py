@@ -20,7 +20,7 @@ from .ipopt_library import default_library, library_path
 from .solver_result import SolverResult
 
 # The status IPOPT returns when it refuses the options as a whole at the start of a solve
-# (e.g. a linear_solver the library was built without).
+# (e.g. a linear_solver the library was built without, an output_file it cannot open).
 INVALID_OPTION = -12
 
 
@@ -205,8 +205,8 @@ def solve_ipopt(
     if r.status_code == INVALID_OPTION:
         raise ValueError(
             "options: IPOPT refused the options when the solve started (status invalid_option; "
-            "for example a linear_solver this libipopt was built without); "
-            "print_level=5 shows IPOPT's reason"
+            "for example a linear_solver this libipopt was built without, or an output_file "
+            "that cannot be written); print_level=5 shows IPOPT's reason"
         )
     callbacks = r.time_evaluation + r.time_hessian + r.time_callback_overhead
     timings = {
