@@ -936,6 +936,46 @@ mod tests {
     }
 
     #[test]
+    fn dependent_active_rows_are_solved_to_the_clarabel_solution() {
+        // Row 5 is a copy of row 4, which holds with equality at the random feasible
+        // point: where row 4 binds, the active rows are linearly dependent (LICQ fails)
+        // and the multipliers are not unique, the step is.
+        let (mut degenerate, mut solved) = (0, 0);
+        for seed in 0..40 {
+            let mut qp = random_qp(900 + seed, 12, 3, 10);
+            let (first, second) = (4, 5);
+            for col in 0..qp.a.n {
+                let k = qp.a.colptr[col];
+                qp.a.nzval[k + second] = qp.a.nzval[k + first];
+            }
+            qp.b[second] = qp.b[first];
+            let (d, z, s) = clarabel(&qp);
+            let active: Vec<bool> = (0..qp.a.m).map(|r| r < qp.n_eq || z[r] > s[r]).collect();
+            if !(active[first] && active[second]) {
+                continue;
+            }
+            degenerate += 1;
+            let (found, _, _) = solve_counted(&qp, &active, 15, 40);
+            if let Some((d2, z2, s2)) = found {
+                let violation = kkt_violation(&qp, &d2, &z2, &s2);
+                assert!(violation < 1e-8, "seed {seed}: KKT violated by {violation}");
+                assert!(max_diff(&d, &d2) < 1e-6, "seed {seed}: step differs");
+                // Only the twins' total multiplier is determined.
+                let (total, total2) = (z[first] + z[second], z2[first] + z2[second]);
+                assert!(
+                    (total - total2).abs() < 1e-6 * (1.0 + total.abs()),
+                    "seed {seed}"
+                );
+                solved += 1;
+            }
+        }
+        assert!(
+            degenerate >= 5 && solved == degenerate,
+            "{degenerate} degenerate, {solved} solved"
+        );
+    }
+
+    #[test]
     fn a_wrong_prediction_is_rejected_without_corrections_and_repaired_with_them() {
         let mut repaired = 0;
         for seed in 0..20 {
