@@ -74,28 +74,41 @@ def test_a_shift_by_one_node_moves_every_lane_by_one(solved):
     np.testing.assert_allclose(half.multipliers[: d - nx], 0.5 * (lam[: d - nx] + lam[nx:d]))
 
 
-def test_shifted_duals_take_no_more_iterations_than_the_unshifted_ones():
-    problem = rt.tasks.ballbot("one_obstacle")
-    nodes = 30
-    planner = rt.Replanner(problem, nodes=nodes, solver="sqp", horizon="shrinking")
-    first = planner.replan(0.0, problem.x_init)
-    t = 0.25  # 3.5 node spacings: node by node, the multipliers would lag the plan
-    x_now = first.interpolate(t)[0][0]
-    sol = planner.replan(t, x_now)
-    assert sol.success and sol.warm_start == "primal_dual" and "shifted" in sol.warm_start_note
-    # The same start with the multipliers and working set node by node, as before.
+def _node_by_node(first, sol, t, x_now, nodes):
+    """The replan `sol` again from the same shifted point, with the previous multipliers
+    and working set node by node (the warm start before they moved with the plan)."""
     tr = sol.transcription
     ts = t + np.linspace(0.0, first.T - t, nodes)
     xs, us = first.interpolate(ts)
     xs[0] = x_now
     y0 = np.concatenate([np.hstack([xs, us]).ravel(), [(first.T - t) / (nodes - 1)]])
     duals, _ = warm_duals(first, tr, "sqp")
-    unshifted = solve_transcribed(
-        sol.problem, tr, 0.0, "sqp", y0, duals, "replan", "", 1e-6, 1000, {}
-    )
+    return solve_transcribed(sol.problem, tr, 0.0, "sqp", y0, duals, "replan", "", 1e-6, 1000, {})
+
+
+@pytest.mark.parametrize(
+    ("t", "push"),
+    [
+        # Loose, not pinned counts (they vary with CPU and BLAS); measured, moved against
+        # node by node: 4 against 7 on the plan 0.25 s on (3.5 node spacings), 4 against 5
+        # and 5 against 7 after +0.2 rad/s pushes 0.25 s and 0.5 s on. (After 0.1 s, 1.4
+        # spacings, a push replan took 6 against 4: not every shift gains.)
+        (0.25, 0.0),
+        (0.25, 0.2),
+        (0.5, 0.2),
+    ],
+)
+def test_shifted_duals_take_no_more_iterations_than_node_by_node(t, push):
+    problem = rt.tasks.ballbot("one_obstacle")
+    nodes = 30
+    planner = rt.Replanner(problem, nodes=nodes, solver="sqp", horizon="shrinking")
+    first = planner.replan(0.0, problem.x_init)
+    x_now = first.interpolate(t)[0][0].copy()
+    x_now[problem.model.state_names.index("dphi_r")] += push
+    sol = planner.replan(t, x_now)
+    assert sol.success and sol.warm_start == "primal_dual" and "shifted" in sol.warm_start_note
+    unshifted = _node_by_node(first, sol, t, x_now, nodes)
     for s in (sol, unshifted):
         assert s.success and passes(s) == "R" and kkt_residual(s) < 1e-5
     assert sol.objective == pytest.approx(unshifted.objective, rel=1e-8)
-    # Loose, not a pinned count (counts vary with CPU and BLAS): measured 4 against 7
-    # (and 3 against 8 from t = 0.5, 5 against 5 from t = 0.1).
     assert sol.iterations <= unshifted.iterations

@@ -198,37 +198,6 @@ def test_replanner_after_a_push_and_a_moved_obstacle(solver):
     assert planner.history[1].iterations == sol.iterations
 
 
-def test_sqp_replan_after_a_push_starts_without_the_old_contact_rows():
-    problem = rt.tasks.ballbot("one_obstacle")
-    nodes = 30
-    planner = rt.Replanner(problem, nodes=nodes, solver="sqp", horizon="receding")
-    first = planner.replan(0.0, problem.x_init)
-    roll_rate = problem.model.state_names.index("dphi_r")
-    for push in (0.2, -0.2):
-        x_now = np.array(problem.x_init)
-        x_now[roll_rate] += push
-        pushed = problem.replace(x_init=x_now)
-        # The warm start as before: the previous point, multipliers and whole working set.
-        whole = rt.solve(pushed, nodes=nodes, solver="sqp", init=first)
-        sol = planner.replan(0.0, x_now)
-        assert whole.warm_start == sol.warm_start == "primal_dual"
-        assert "without its inequality rows" in sol.warm_start_note
-        for s in (whole, sol):
-            assert s.success and passes(s) == "R" and kkt_residual(s) < 1e-5
-        assert sol.objective == pytest.approx(whole.objective, rel=1e-8)
-        # Loose, not a pinned count (counts vary with CPU and BLAS): measured 4 against
-        # 5 and 4 at N = 30 (4 against 7 and 6 at N = 50). The old contact rows in the
-        # first working set hold the first steps to contact points that move after a
-        # push; without them the QP adds the rows that are active, so the replan never
-        # needs more iterations than from the whole working set.
-        assert sol.iterations <= whole.iterations
-        planner.replan(0.0, problem.x_init)
-    # On the plan (only the world changed), the working set is kept whole.
-    cx, cy, rho = problem.obstacles[0]
-    moved_sol = planner.replan(0.0, problem.x_init, obstacles=[(cx + 0.05, cy, rho)])
-    assert moved_sol.success and "inequality" not in moved_sol.warm_start_note
-
-
 def test_replanner_receding_keeps_the_task_duration_bounds():
     problem = rt.tasks.ballbot("one_obstacle")
     planner = rt.Replanner(problem, nodes=NODES, solver="ipopt", horizon="receding")

@@ -39,11 +39,6 @@ RTI_STEP = "rti_step"
 # The shortest horizon a shrinking replan keeps, as a fraction of the task's shortest
 # duration (the task's minimum duration shrinks with the elapsed time, but not to zero).
 MIN_HORIZON_FRACTION = 0.05
-# A replan's state is off the plan when it differs from the plan's state at that time by
-# more than this in some component (TVLQR's tracking error between replans stays below
-# 1e-4 for the ballbot; a 0.2 rad/s push is 0.2): the SQP's first working set then keeps
-# the previous plan's active bounds and equality rows but not its active inequality rows.
-OFF_PLAN = 1e-3
 
 
 @dataclass
@@ -171,8 +166,7 @@ class Replanner:
             elapsed = t_now - self.t_plan
             ts = self._shifted_times(prev, elapsed, problem)
             y0 = self._shifted(prev, ts, x_now)
-            off_plan = bool(np.max(np.abs(x_now - prev.interpolate(elapsed)[0][0])) > OFF_PLAN)
-            duals, note = self._duals(prev, tr, off_plan, ts if elapsed > 0 else None)
+            duals, note = self._duals(prev, tr, ts if elapsed > 0 else None)
             init_name = "replan"
         rti = self.mode == "rti" and prev is not None
         sol = solve_transcribed(
@@ -281,18 +275,11 @@ class Replanner:
         xs[0] = x_now
         return np.concatenate([np.hstack([xs, us]).ravel(), [(ts[-1] - ts[0]) / (self.nodes - 1)]])
 
-    def _duals(
-        self, prev: Solution, tr: Any, off_plan: bool, ts: np.ndarray | None
-    ) -> tuple[Duals | None, str]:
+    def _duals(self, prev: Solution, tr: Any, ts: np.ndarray | None) -> tuple[Duals | None, str]:
         """The previous plan's multipliers (and the SQP's working set) if this NLP's rows are
         laid out as the previous one's, else None and why; moved to the new nodes, which
         lie at the previous plan's times `ts` (None: the same nodes), by
-        `dual_shift.shift_duals`. When the state is `off_plan` (a push), a converging SQP
-        replan's working set drops the previous active inequality rows: the path then
-        touches the keep-out circles at other nodes, and a row that leaves costs more
-        iterations in the first working set (its convexification holds the step to it)
-        than the QP's own corrections take to add the rows that enter (0.2 rad/s pushes,
-        ballbot N = 50: 5.3 to 4 iterations; docs/replanning.md)."""
+        `dual_shift.shift_duals`."""
         duals, note = warm_duals(prev, tr, self.solver)
         if duals is None:
             return None, note
@@ -307,12 +294,6 @@ class Replanner:
                     )
                 }
             duals = shift_duals(duals, *self._layouts[key], ts, prev.dt)
-        if off_plan and self.mode == "converge" and duals.working_set is not None:
-            rows, variables = duals.working_set
-            lo, hi = tr.constraint_bounds()
-            rows = np.where(np.asarray(lo) == np.asarray(hi), rows, 0).astype(np.int8)
-            duals = Duals(duals.multipliers, duals.bound_multipliers, (rows, variables))
-            note += "; off the plan, the working set without its inequality rows"
         return duals, note
 
 
