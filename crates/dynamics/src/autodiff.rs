@@ -52,14 +52,18 @@ pub fn jacobian_group<const NX: usize, const NU: usize, const N: usize>(
 /// Implements [`Dynamics`](crate::Dynamics) for a model with a generic `eval`.
 ///
 /// Arguments: the type, `nx`, `nu`, the Jacobian's column groups `jac_groups` (each an
-/// index list into `z` and its length), and the model's name. The groups must be
-/// disjoint and cover every variable `f` depends on. The type must have a field
-/// `hessian_tape: LazyHessian` ([`crate::trace::LazyHessian`]), which holds the Hessian
-/// tape traced on first use.
+/// index list into `z` and its length), how Jacobians at many points are computed
+/// (`many_jacobians = packed`: point by point; `traced`: a Jacobian tape traced from
+/// `eval`, run on many points at once, from [`TRACED_MIN_POINTS`] points on), and the
+/// model's name. The groups must be disjoint and cover every variable `f` depends on. The
+/// type must have a field `hessian_tape: LazyHessian` ([`crate::trace::LazyHessian`]),
+/// which holds the Hessian tape traced on first use, and with `traced` a field
+/// `jacobian_tape: LazyJacobian` ([`crate::trace::LazyJacobian`]).
 #[macro_export]
 macro_rules! impl_dynamics_by_autodiff {
     ($ty:ty, nx = $nx:literal, nu = $nu:literal,
      jac_groups = [$([$($ja:literal),+] ($nj:literal)),+ $(,)?],
+     many_jacobians = $many:ident,
      name = $name:literal, states = $states:expr, inputs = $inputs:expr) => {
         impl $ty {
             /// The traced Hessian tape of `lam . f` (traced on the first call).
@@ -101,6 +105,9 @@ macro_rules! impl_dynamics_by_autodiff {
                     );
                 )+
             }
+            fn jacobian_many(&self, zs: &[f64], out: &mut [f64], jac: &mut [f64]) {
+                $crate::impl_dynamics_by_autodiff!(@many $many, self, zs, out, jac, $nx, $nu);
+            }
             fn hessian(&self, x: &[f64], u: &[f64], lam: &[f64], hess: &mut [f64]) {
                 self.traced_hessian().eval(&x[..$nx], &u[..$nu], &lam[..$nx], hess);
             }
@@ -125,6 +132,40 @@ macro_rules! impl_dynamics_by_autodiff {
             }
         }
     };
+    // Batched Jacobians point by point in packed dual numbers.
+    (@many packed, $self:ident, $zs:ident, $out:ident, $jac:ident, $nx:literal, $nu:literal) => {
+        $crate::autodiff::jacobians_point_by_point($self, $zs, $out, $jac)
+    };
+    // Batched Jacobians from the traced Jacobian tape, from `TRACED_MIN_POINTS` points on.
+    (@many traced, $self:ident, $zs:ident, $out:ident, $jac:ident, $nx:literal, $nu:literal) => {
+        if $zs.len() < $crate::autodiff::TRACED_MIN_POINTS * ($nx + $nu) {
+            $crate::autodiff::jacobians_point_by_point($self, $zs, $out, $jac)
+        } else {
+            $self
+                .jacobian_tape
+                .get($nx, $nu, |x, u, out| $self.eval(x, u, out))
+                .eval_many($zs, $out, $jac)
+        }
+    };
+}
+
+/// The fewest points for which a traced Jacobian tape pays over packed dual numbers point
+/// by point (the interpreter's dispatch is shared by the points of a group of lanes; the
+/// ballbot breaks even at about 8).
+pub const TRACED_MIN_POINTS: usize = 8;
+
+/// [`Dynamics::jacobian`] at every point of `zs`, one after the other.
+pub fn jacobians_point_by_point(
+    model: &(impl Dynamics + ?Sized),
+    zs: &[f64],
+    out: &mut [f64],
+    jac: &mut [f64],
+) {
+    let (nx, nz) = (model.nx(), model.nz());
+    let rows = zs.chunks_exact(nz).zip(out.chunks_exact_mut(nx));
+    for ((z, o), j) in rows.zip(jac.chunks_exact_mut(nx * nz)) {
+        model.jacobian(&z[..nx], &z[nx..], o, j);
+    }
 }
 
 use crate::Dynamics;

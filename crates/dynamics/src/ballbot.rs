@@ -7,7 +7,7 @@
 use crate::facts::{owned, ModelFacts};
 use crate::params::{define_parameters, ParamError, Parameters};
 use crate::scalar::Scalar;
-use crate::trace::LazyHessian;
+use crate::trace::{LazyHessian, LazyJacobian};
 
 define_parameters! {
     /// Physical parameters of the ballbot (docs/ballbot.md section 2). Provenance: masses, ball
@@ -51,6 +51,7 @@ pub struct Ballbot {
     params: BallbotParams,
     derived: Derived,
     hessian_tape: LazyHessian,
+    jacobian_tape: LazyJacobian,
 }
 
 /// Constants derived from the parameters (docs/ballbot.md section 2, "Derived constants").
@@ -122,6 +123,7 @@ impl Ballbot {
             derived: Derived::new(&params),
             params,
             hessian_tape: LazyHessian::default(),
+            jacobian_tape: LazyJacobian::default(),
         }
     }
 
@@ -367,12 +369,14 @@ fn solve_sym3<D: Scalar>(m: &[[D; 3]; 3], rhs: &[D; 3]) -> [D; 3] {
 // The Jacobian's two column groups: the torso angles and rates, which every term depends
 // on, and the rest (the ball rates 7, 9 enter only the kinematic rows; the inputs only the
 // input forces); the two narrow passes cost less than one over all 11 (crates/dynamics
-// benches).
+// benches). At many points a traced Jacobian tape is cheaper still (100 points: about 0.5-0.7
+// of the packed passes' time).
 crate::impl_dynamics_by_autodiff!(
     Ballbot,
     nx = 10,
     nu = 3,
     jac_groups = [[0, 1, 2, 3, 4, 5](6), [7, 9, 10, 11, 12](5)],
+    many_jacobians = traced,
     name = "ballbot",
     states = BALLBOT_STATES,
     inputs = BALLBOT_INPUTS

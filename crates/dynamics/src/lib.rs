@@ -71,11 +71,7 @@ pub trait Dynamics: Send + Sync + std::fmt::Debug {
     /// [`Dynamics::jacobian`] at several points (rows as in [`Dynamics::f_many`]; `jac`
     /// holds one `nx x nz` block per point).
     fn jacobian_many(&self, zs: &[f64], out: &mut [f64], jac: &mut [f64]) {
-        let (nx, nz) = (self.nx(), self.nz());
-        let rows = zs.chunks_exact(nz).zip(out.chunks_exact_mut(nx));
-        for ((z, o), j) in rows.zip(jac.chunks_exact_mut(nx * nz)) {
-            self.jacobian(&z[..nx], &z[nx..], o, j);
-        }
+        autodiff::jacobians_point_by_point(self, zs, out, jac)
     }
     /// [`Dynamics::hessian`] at several points: `lams` holds one multiplier row (`nx`) and
     /// `hess` one `nz x nz` block per point.

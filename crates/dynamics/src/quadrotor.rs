@@ -134,6 +134,8 @@ crate::impl_dynamics_by_autodiff!(
     nx = 12,
     nu = 4,
     jac_groups = [[3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15](13)],
+    // a traced tape is slower here: 132 against 103 ns a point at 100 points
+    many_jacobians = packed,
     name = "quadrotor",
     states = QUADROTOR_STATES,
     inputs = QUADROTOR_INPUTS

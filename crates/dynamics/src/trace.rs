@@ -304,6 +304,59 @@ impl Graph {
         tan
     }
 
+    /// A topological order of the live nodes that keeps nodes of one operation together
+    /// where the dependencies allow: among the ready nodes, the next one does the previous
+    /// one's operation if any does, else it is the earliest ready node. Runs of one
+    /// operation make the interpreter's dispatch branch predictable; the values computed
+    /// are the same in any topological order.
+    fn schedule(&self, live: &[bool], operands: impl Fn(usize) -> [Option<u32>; 2]) -> Vec<usize> {
+        use std::cmp::Reverse;
+        use std::collections::BinaryHeap;
+        let count = self.nodes.len();
+        let kind = |n: usize| std::mem::discriminant(&self.nodes[n]);
+        let distinct = |n: usize| {
+            let [a, b] = operands(n);
+            [a, if b == a { None } else { b }]
+        };
+        let mut users: Vec<Vec<usize>> = vec![Vec::new(); count];
+        let mut pending = vec![0usize; count];
+        for n in (0..count).filter(|&n| live[n]) {
+            for a in distinct(n).into_iter().flatten() {
+                users[a as usize].push(n);
+                pending[n] += 1;
+            }
+        }
+        let mut ready: HashMap<_, BinaryHeap<Reverse<usize>>> = HashMap::new();
+        for n in (0..count).filter(|&n| live[n] && pending[n] == 0) {
+            ready.entry(kind(n)).or_default().push(Reverse(n));
+        }
+        let mut order = Vec::with_capacity(count);
+        let mut last = None;
+        loop {
+            let earliest = ready
+                .iter()
+                .filter_map(|(k, h)| h.peek().map(|&Reverse(n)| (n, *k)))
+                .min_by_key(|&(n, _)| n);
+            let Some((_, first_kind)) = earliest else {
+                break;
+            };
+            let same = last.filter(|k| ready.get(k).is_some_and(|h| !h.is_empty()));
+            let k = same.unwrap_or(first_kind);
+            let Some(Reverse(n)) = ready.get_mut(&k).and_then(|h| h.pop()) else {
+                break;
+            };
+            order.push(n);
+            last = Some(k);
+            for &u in &users[n] {
+                pending[u] -= 1;
+                if pending[u] == 0 {
+                    ready.entry(kind(u)).or_default().push(Reverse(u));
+                }
+            }
+        }
+        order
+    }
+
     /// Emits the nodes that `outputs` (triples: output number, entry, node) need as a tape
     /// with arguments of sizes `inputs` and outputs of sizes `out_sizes`.
     fn emit(&self, outputs: &[(u32, u32, u32)], inputs: &[usize], out_sizes: &[usize]) -> Tape {
@@ -323,13 +376,21 @@ impl Graph {
             live[n as usize] = true;
             outs_of[n as usize].push((o, idx));
         }
-        let mut last_use = vec![0usize; count];
         for n in (0..count).rev() {
             if live[n] {
                 for a in operands(n).into_iter().flatten() {
                     live[a as usize] = true;
-                    last_use[a as usize] = last_use[a as usize].max(n);
                 }
+            }
+        }
+        let order = self.schedule(&live, operands);
+        // Position in `order` of each node's last user (`NO_USE` for none).
+        const NO_USE: usize = usize::MAX;
+        let mut last_use = vec![NO_USE; count];
+        for (p, &n) in order.iter().enumerate() {
+            for a in operands(n).into_iter().flatten() {
+                let u = &mut last_use[a as usize];
+                *u = if *u == NO_USE { p } else { (*u).max(p) };
             }
         }
         let code = |name: &str| OP_NAMES.iter().position(|&op| op == name).unwrap() as i64;
@@ -337,7 +398,7 @@ impl Graph {
         let mut free: Vec<u32> = Vec::new();
         let mut registers = 0u32;
         let (mut raw, mut constants) = (Vec::new(), Vec::new());
-        for n in (0..count).filter(|&n| live[n]) {
+        for (p, &n) in order.iter().enumerate() {
             let ops = operands(n);
             let r_of = |a: Option<u32>| a.map_or(0, |a| reg[a as usize] as i64);
             let (ra, rb) = (r_of(ops[0]), r_of(ops[1]));
@@ -345,7 +406,7 @@ impl Graph {
             // interpreter reads operands before it writes the result.
             let second = if ops[1] == ops[0] { None } else { ops[1] };
             for a in [ops[0], second].into_iter().flatten() {
-                if last_use[a as usize] == n {
+                if last_use[a as usize] == p {
                     free.push(reg[a as usize]);
                 }
             }
@@ -372,7 +433,7 @@ impl Graph {
                 raw.push([code("output"), r as i64, o as i64, idx as i64]);
                 constants.push(0.0);
             }
-            if last_use[n] == 0 {
+            if last_use[n] == NO_USE {
                 free.push(r);
             }
         }
@@ -500,6 +561,75 @@ impl HessianTape {
     }
 }
 
+/// `f(x, u)` and its Jacobian `[df/dx | df/du]` as a tape, and the Jacobian's structural
+/// pattern.
+#[derive(Debug, Clone)]
+pub struct JacobianTape {
+    /// Arguments `(x, u)`; outputs `f` (`nx`) and the row-major `nx x nz` Jacobian (its
+    /// structural entries; the others are not written).
+    pub tape: Tape,
+    /// `true` where `d f_i / d z_j` can be non-zero (row-major, `nx x nz`).
+    pub pattern: Vec<bool>,
+}
+
+impl JacobianTape {
+    /// `f` and the Jacobian at every point of `zs` (rows `z = (x, u)`), as
+    /// [`crate::Dynamics::jacobian_many`].
+    ///
+    /// # Panics
+    /// If `out` or `jac` is too short for the points of `zs`.
+    pub fn eval_many(&self, zs: &[f64], out: &mut [f64], jac: &mut [f64]) {
+        let s = self.tape.inputs();
+        let (nx, nz) = (s[0], s[0] + s[1]);
+        let count = zs.len() / nz;
+        let jac = &mut jac[..count * nx * nz];
+        jac.iter_mut().for_each(|v| *v = 0.0);
+        let args = [
+            Strided {
+                data: zs,
+                offset: 0,
+                stride: nz,
+            },
+            Strided {
+                data: zs,
+                offset: nx,
+                stride: nz,
+            },
+        ];
+        self.tape
+            .eval_many(count, &args, &mut [&mut out[..count * nx], jac]);
+    }
+}
+
+/// Traces `eval` once and builds the tape of `f` and its Jacobian: one forward sweep per
+/// input, structural zeros skipped.
+pub fn jacobian_tape(
+    nx: usize,
+    nu: usize,
+    eval: impl FnOnce(&[Traced], &[Traced], &mut [Traced]),
+) -> JacobianTape {
+    let nz = nx + nu;
+    let Trace { mut graph, z, f } = Trace::new(nx, nu, eval);
+    let count = graph.nodes.len();
+    let mut outputs: Vec<(u32, u32, u32)> = f
+        .iter()
+        .enumerate()
+        .map(|(i, &n)| (0, i as u32, n))
+        .collect();
+    let mut pattern = vec![false; nx * nz];
+    for (j, &dir) in z.iter().enumerate() {
+        let tangent = graph.forward(count, dir);
+        for (i, &fi) in f.iter().enumerate() {
+            if let Some(d) = tangent[fi as usize].filter(|&d| !graph.is(d, 0.0)) {
+                pattern[i * nz + j] = true;
+                outputs.push((1, (i * nz + j) as u32, d));
+            }
+        }
+    }
+    let tape = graph.emit(&outputs, &[nx, nu], &[nx, nx * nz]);
+    JacobianTape { tape, pattern }
+}
+
 /// A model's Hessian tape, traced on first use (a model built for `f` alone never pays
 /// for the trace).
 #[derive(Debug, Clone, Default)]
@@ -514,6 +644,22 @@ impl LazyHessian {
         eval: impl FnOnce(&[Traced], &[Traced], &mut [Traced]),
     ) -> &HessianTape {
         self.0.get_or_init(|| hessian_tape(nx, nu, eval))
+    }
+}
+
+/// A model's Jacobian tape, traced on first use.
+#[derive(Debug, Clone, Default)]
+pub struct LazyJacobian(OnceLock<JacobianTape>);
+
+impl LazyJacobian {
+    /// The tape of `eval` (see [`jacobian_tape`]), traced on the first call.
+    pub fn get(
+        &self,
+        nx: usize,
+        nu: usize,
+        eval: impl FnOnce(&[Traced], &[Traced], &mut [Traced]),
+    ) -> &JacobianTape {
+        self.0.get_or_init(|| jacobian_tape(nx, nu, eval))
     }
 }
 
@@ -579,10 +725,10 @@ pub fn hessian_tape(
 
 #[cfg(test)]
 mod tests {
-    use super::hessian_tape;
+    use super::{hessian_tape, jacobian_tape};
     use crate::scalar::Scalar;
     use nalgebra::{Const, U1};
-    use num_dual::{Derivative, Dual2SVec64};
+    use num_dual::{Derivative, Dual2SVec64, DualSVec64};
 
     /// Every operation of `Scalar`, `nx = 2`, `nu = 1`: control-affine in `u`.
     fn toy<D: Scalar>(x: &[D], u: &[D], out: &mut [D]) {
@@ -623,5 +769,37 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn jacobian_tape_equals_num_dual_and_skips_zero_entries() {
+        let jt = jacobian_tape(2, 1, toy);
+        // f0 depends on every variable, f1 too (the x1 * 0 term folds away, x1^3 stays)
+        assert_eq!(jt.pattern, [true; 6]);
+        let zs = [0.3, -0.7, 1.9, -1.1, 0.4, -0.2, 0.8, 1.3, 0.1];
+        let (mut f, mut jac) = ([f64::NAN; 6], [f64::NAN; 18]);
+        jt.eval_many(&zs, &mut f, &mut jac);
+        for (p, z) in zs.chunks(3).enumerate() {
+            let mut zd: [DualSVec64<3>; 3] = std::array::from_fn(|i| DualSVec64::from_re(z[i]));
+            for (k, zk) in zd.iter_mut().enumerate() {
+                zk.eps = Derivative::derivative_generic(Const::<3>, U1, k);
+            }
+            let mut fz = [DualSVec64::<3>::from_re(0.0); 2];
+            toy(&zd[..2], &zd[2..], &mut fz);
+            for i in 0..2 {
+                assert!((f[2 * p + i] - fz[i].re).abs() <= 1e-15 * fz[i].re.abs().max(1.0));
+                let eps = fz[i].eps.unwrap_generic(Const::<3>, U1);
+                for j in 0..3 {
+                    let (got, want) = (jac[(2 * p + i) * 3 + j], eps[j]);
+                    assert!(
+                        (got - want).abs() <= 1e-14 * want.abs().max(1.0),
+                        "point {p} df{i}/dz{j}: {got} {want}"
+                    );
+                }
+            }
+        }
+        // an input f does not depend on has no entries
+        let linear = jacobian_tape(1, 1, |x: &[_], _u: &[_], out: &mut [_]| out[0] = x[0] * 2.0);
+        assert_eq!(linear.pattern, [true, false]);
     }
 }

@@ -207,7 +207,7 @@ fn hessians_of_many_points_equal_single_points() {
 /// `f` and its Jacobian from one plain num-dual `DualSVec64` seeded on all of `z`: the
 /// reference for the packed column groups.
 fn dense_jacobian<const NZ: usize>(
-    eval: impl FnOnce(&[DualSVec64<NZ>], &[DualSVec64<NZ>], &mut [DualSVec64<NZ>]),
+    eval: impl Fn(&[DualSVec64<NZ>], &[DualSVec64<NZ>], &mut [DualSVec64<NZ>]),
     nx: usize,
     z: &[f64],
 ) -> (Vec<f64>, Vec<f64>) {
@@ -259,6 +259,63 @@ fn packed_jacobians_equal_the_dense_num_dual_jacobian() {
     for (z, _) in random_points(&quadrotor, &mut rng, 50) {
         let dense = dense_jacobian::<16>(|x, u, out| quadrotor.eval(x, u, out), 12, &z);
         assert_jacobian_matches_dense(&quadrotor, &z, &dense);
+    }
+}
+
+/// `jacobian_many` at `count` points against the dense num-dual Jacobian of each point.
+fn assert_many_jacobians_match_dense<const NZ: usize>(
+    model: &dyn Dynamics,
+    eval: impl Fn(&[DualSVec64<NZ>], &[DualSVec64<NZ>], &mut [DualSVec64<NZ>]),
+    rng: &mut Lcg,
+    count: usize,
+) {
+    let (nx, nz) = (model.nx(), model.nz());
+    let points = random_points(model, rng, count);
+    let zs: Vec<f64> = points.iter().flat_map(|(z, _)| z.clone()).collect();
+    let mut out = vec![f64::NAN; count * nx];
+    // stale values where the pattern has zeros must be overwritten
+    let mut jac = vec![f64::NAN; count * nx * nz];
+    model.jacobian_many(&zs, &mut out, &mut jac);
+    let close = |got: f64, want: f64| (got - want).abs() <= 1e-12 * want.abs().max(1.0);
+    for (p, (z, _)) in points.iter().enumerate() {
+        let (f, dense) = dense_jacobian::<NZ>(&eval, nx, z);
+        for i in 0..nx {
+            assert!(
+                close(out[p * nx + i], f[i]),
+                "{}: point {p} f{i}",
+                model.name()
+            );
+            for j in 0..nz {
+                let (got, want) = (jac[(p * nx + i) * nz + j], dense[i * nz + j]);
+                assert!(
+                    close(got, want),
+                    "{} at {count} points: point {p} df{i}/dz{j}: {got:e} vs {want:e}",
+                    model.name()
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn many_point_jacobians_equal_the_dense_num_dual_jacobian() {
+    let mut rng = Lcg(123);
+    let ballbot = Ballbot::default();
+    let quadrotor = Quadrotor::default();
+    // below and above the count from which the ballbot uses its traced Jacobian tape
+    for count in [3, 8, 37] {
+        assert_many_jacobians_match_dense::<13>(
+            &ballbot,
+            |x, u, out| ballbot.eval(x, u, out),
+            &mut rng,
+            count,
+        );
+        assert_many_jacobians_match_dense::<16>(
+            &quadrotor,
+            |x, u, out| quadrotor.eval(x, u, out),
+            &mut rng,
+            count,
+        );
     }
 }
 
