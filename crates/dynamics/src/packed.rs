@@ -94,8 +94,9 @@ impl<const N: usize> Div for Packed<N> {
     type Output = Self;
     #[inline]
     fn div(self, b: Self) -> Self {
+        // The value divides (as `f64` does); the derivatives use the reciprocal.
         let inv = b.re.recip();
-        let q = self.re * inv;
+        let q = self.re / b.re;
         Packed {
             re: q,
             eps: std::array::from_fn(|i| (self.eps[i] - b.eps[i] * q) * inv),

@@ -161,11 +161,8 @@ impl Graph {
             (Some(x), Some(y)) => self.constant(x / y),
             (Some(0.0), _) => self.constant(0.0),
             (_, Some(1.0)) => a,
-            // A division by a constant is a product with its reciprocal.
-            (_, Some(y)) => {
-                let r = self.constant(y.recip());
-                self.mul(a, r)
-            }
+            // A division by a constant stays one (not a product with its reciprocal): the
+            // traced values of `f` are then bit for bit those of `eval` in `f64`.
             _ => self.node(Node::Div(a, b)),
         }
     }

@@ -279,6 +279,15 @@ fn assert_many_jacobians_match_dense<const NZ: usize>(
     let close = |got: f64, want: f64| (got - want).abs() <= 1e-12 * want.abs().max(1.0);
     for (p, (z, _)) in points.iter().enumerate() {
         let (f, dense) = dense_jacobian::<NZ>(&eval, nx, z);
+        // `f` bit for bit as `Dynamics::f`: values do not depend on which call made them
+        let mut plain = vec![f64::NAN; nx];
+        model.f(&z[..nx], &z[nx..], &mut plain);
+        assert_eq!(
+            &out[p * nx..(p + 1) * nx],
+            &plain[..],
+            "{}: point {p}",
+            model.name()
+        );
         for i in 0..nx {
             assert!(
                 close(out[p * nx + i], f[i]),
