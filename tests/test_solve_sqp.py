@@ -64,7 +64,10 @@ def test_sqp_iteration_limit_is_a_status_not_an_error():
     [
         ({"no_such_option": 1}, ["no_such_option", "max_iter"]),
         ({"hessian": "newton"}, ["hessian", "exact", "bfgs"]),
-        ({"globalization": "sl1qp"}, ["globalization", "funnel", "merit", "filter"]),
+        (
+            {"globalization": "sl1qp"},
+            ["globalization", "funnel", "merit", "filter", "trust_region"],
+        ),
         ({"tol": [1, 2]}, ["tol"]),
     ],
 )
@@ -148,6 +151,35 @@ def test_funnel_sqp_solves_one_obstacle_from_the_zero_guess(scheme, nodes):
     assert sqp.stats["primal_infeasibility"] <= 1e-6
     assert sqp.stats["dual_infeasibility"] <= 1e-6
     assert kkt_residual(sqp) <= 1e-5
+
+
+@pytest.mark.parametrize(
+    "task, scheme, nodes, init",
+    [
+        ("goto", "hermite_simpson", 100, "linear"),
+        ("one_obstacle", "trapezoidal", 20, "zero"),
+        ("one_obstacle", "hermite_simpson", 25, "zero"),
+        ("two_obstacles_bounds", "trapezoidal", 100, "incremental"),
+    ],
+)
+def test_trust_region_sqp_reaches_the_funnel_minimum(task, scheme, nodes, init):
+    """The trust-region Sl1QP ends at the funnel's minimum: same objective, same sides of the
+    obstacles, KKT conditions met. From the zero guess at N = 25 that minimum is IPOPT's
+    (pinned above). (Where it is slow, e.g. two_obstacles from the linear guess, docs/sqp.md
+    says why; these cases it solves in seconds.)"""
+    case = Case("ballbot", task, scheme, nodes, init)
+    prob, guess = problem(case), start(case)
+    kw = dict(scheme=scheme, nodes=nodes, solver="sqp", init=guess)
+    funnel = rt.solve(prob, **kw, options={"globalization": "funnel"})
+    trust = rt.solve(prob, **kw, options={"globalization": "trust_region"})
+    assert funnel.success and trust.success, (funnel.status, trust.status)
+    assert trust.objective == pytest.approx(funnel.objective, rel=1e-6)
+    if (scheme, nodes) in ZERO_GUESS_MINIMA:
+        assert trust.objective == pytest.approx(ZERO_GUESS_MINIMA[(scheme, nodes)], rel=1e-5)
+    assert passes(trust) == passes(funnel)
+    assert trust.stats["primal_infeasibility"] <= 1e-6
+    assert trust.stats["dual_infeasibility"] <= 1e-6
+    assert kkt_residual(trust) <= 1e-5
 
 
 @pytest.mark.parametrize(

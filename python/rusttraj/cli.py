@@ -423,7 +423,7 @@ def build_parser() -> argparse.ArgumentParser:
     sqp.add_argument(
         "--globalization",
         nargs="+",
-        choices=["funnel", "merit", "filter"],
+        choices=["funnel", "merit", "filter", "trust_region"],
         help="run the cases once per SQP globalisation given and compare them (default: "
         "the SQP's default only)",
     )

@@ -127,8 +127,8 @@ pub struct IterationInfo {
     /// Current l1 merit penalty parameter.
     pub penalty: f64,
     /// Funnel width: the bound on the l1 constraint violation of the next iterate (see
-    /// [`Globalization::Funnel`](crate::Globalization::Funnel); infinite for the merit and
-    /// the filter).
+    /// [`Globalization::Funnel`](crate::Globalization::Funnel); infinite for the merit, the
+    /// filter and the trust region).
     pub funnel_width: f64,
     /// Regularisation `delta` added to the Hessian in the previous iteration.
     pub regularization: f64,

@@ -64,11 +64,18 @@ pub enum Globalization {
     /// other steps enter the filter. It shares the funnel's restoration phase, which it
     /// enters when the step length falls below its smallest useful value.
     Filter,
+    /// Fletcher's Sl1QP trust-region method (see the `trust_region` module): the l1-penalty
+    /// QP model minimised within a box `|d|_inf <= radius` (the trust region as bounds of
+    /// the QP, the elastic QP with its penalty steered where the linearised constraints
+    /// are inconsistent with the box), the step accepted by the ratio of the actual to the
+    /// predicted reduction of `f + nu theta`, the radius adapted to that ratio.
+    TrustRegion,
 }
 
 impl Globalization {
     /// Whether an infeasible or degenerate QP, or a failed line search, starts the
-    /// restoration phase (instead of the elastic QP of [`Globalization::Merit`]).
+    /// restoration phase (instead of the elastic QP of [`Globalization::Merit`] and
+    /// [`Globalization::TrustRegion`], which use it only to check an infeasibility verdict).
     pub fn has_restoration(self) -> bool {
         matches!(self, Globalization::Funnel | Globalization::Filter)
     }
@@ -145,7 +152,8 @@ pub struct SqpSettings {
     pub tol: f64,
     /// Hessian of the QP subproblems (`"exact"` or `"bfgs"`). Default [`HessianMode::Exact`].
     pub hessian: HessianMode,
-    /// Step acceptance (`"funnel"`, `"merit"` or `"filter"`). Default [`Globalization::Funnel`].
+    /// Step acceptance (`"funnel"`, `"merit"`, `"filter"` or `"trust_region"`). Default
+    /// [`Globalization::Funnel`].
     pub globalization: Globalization,
     /// Convexification of the exact Hessian (`"augmented"`, `"inertia"` or
     /// `"gershgorin"`). Default [`Convexification::Augmented`].
@@ -186,8 +194,8 @@ pub struct SqpSettings {
     /// achievable reduction of the constraint violation), >= `penalty_init`. Default 1e8.
     pub penalty_max: f64,
     /// Penalty above which an elastic step's multipliers are discarded (set to zero), > 0;
-    /// used by [`Globalization::Merit`] only (the funnel's restoration phase has no
-    /// elastic multipliers).
+    /// used by [`Globalization::Merit`] and [`Globalization::TrustRegion`] only (the
+    /// funnel's restoration phase has no elastic multipliers).
     /// Elastic duals are bounded by the penalty, not by the problem; once the penalty has
     /// grown far past the multipliers of a regular QP they only inflate the next Hessian
     /// (measured: regularisation ~1e10 and steps that crawl for hundreds of iterations on
@@ -279,7 +287,7 @@ mod allowed {
     pub const POSITIVE_COUNT: &str = "an integer >= 1";
     pub const BOOL: &str = "true or false";
     pub const HESSIAN: &str = "\"exact\" or \"bfgs\"";
-    pub const GLOBALIZATION: &str = "\"funnel\", \"merit\" or \"filter\"";
+    pub const GLOBALIZATION: &str = "\"funnel\", \"merit\", \"filter\" or \"trust_region\"";
     pub const CONVEXIFICATION: &str = "\"augmented\", \"inertia\" or \"gershgorin\"";
     pub const AUGMENTATION_MAX: &str = "a finite number >= augmentation_init";
     pub const UNIT_OPEN: &str = "a number in (0, 1)";
@@ -476,6 +484,7 @@ impl SqpSettings {
                     "funnel" => Globalization::Funnel,
                     "merit" => Globalization::Merit,
                     "filter" => Globalization::Filter,
+                    "trust_region" => Globalization::TrustRegion,
                     _ => return Err(invalid(name, &value, allowed::GLOBALIZATION)),
                 }
             }

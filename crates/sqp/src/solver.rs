@@ -15,6 +15,8 @@
 //!   the current iterate added to the filter, ends only at a point the filter accepts.
 //! - Merit: the l1 penalty is updated and the merit function decides; an infeasible QP is
 //!   replaced by the elastic QP (Byrd-Nocedal-Waltz steering of its penalty).
+//! - Trust region: the same QPs and penalty as merit, with the step bounded by a radius
+//!   instead of a line search (see `trust_region.rs`).
 //!
 //! A QP failure or an unusable step increases the regularisation and re-solves (the merit
 //! globalisation with the elastic QP), up to [`SqpSettings::max_retries`] times.
@@ -38,6 +40,9 @@ use rusttraj_transcription::Nlp;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+use trust_region::TrustRegion;
+
+mod trust_region;
 
 /// The elastic QP's penalty grows until its step removes at least this fraction of the
 /// reduction of the l1 constraint violation achievable with the largest penalty.
@@ -233,6 +238,9 @@ struct Run<'a, N: Nlp + ?Sized> {
     penalty: Penalty,
     funnel: Funnel,
     filter: Filter,
+    trust: TrustRegion,
+    /// When the solve must end ([`SqpSettings::max_wall_time`]).
+    deadline: Option<Instant>,
     /// The restoration phase, while it lasts.
     restoration: Option<Restoration>,
     iterations: usize,
@@ -302,7 +310,12 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         }
         let (y_lo, y_hi) = nlp.variable_bounds();
         let (g_lo, g_hi) = nlp.constraint_bounds();
-        let layout = Layout::new(y_lo, y_hi, g_lo, g_hi, n, m)?;
+        let layout = match settings.globalization {
+            Globalization::TrustRegion => {
+                Layout::with_step_rows(y_lo, y_hi, g_lo, g_hi, (n, m), trust_region::RADIUS_INIT)?
+            }
+            _ => Layout::new(y_lo, y_hi, g_lo, g_hi, n, m)?,
+        };
         if y0.len() != n || !y0.iter().all(|v| v.is_finite()) {
             return Err(SqpError::InvalidProblem(format!(
                 "the starting point must have {n} finite entries"
@@ -363,6 +376,8 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             penalty: Penalty::new(settings.penalty_init, settings.penalty_max),
             funnel: Funnel::new(0.0, settings.armijo),
             filter: Filter::new(0.0, settings.armijo),
+            trust: TrustRegion::new(trust_region::RADIUS_INIT),
+            deadline: None,
             restoration: None,
             iterations: 0,
             stalled_iterations: 0,
@@ -411,6 +426,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         interrupt: Option<&AtomicBool>,
         mut callback: Option<&mut IterationCallback>,
     ) -> Status {
+        self.deadline = deadline;
         match self.eval.values(&self.y, &mut self.g) {
             Some(f) => self.f = f,
             None => return Status::NumericalFailure,
@@ -461,7 +477,9 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                 penalty: self.penalty.nu(),
                 funnel_width: match self.settings.globalization {
                     Globalization::Funnel => self.funnel.width(),
-                    Globalization::Merit | Globalization::Filter => f64::INFINITY,
+                    Globalization::Merit | Globalization::Filter | Globalization::TrustRegion => {
+                        f64::INFINITY
+                    }
                 },
                 regularization: self.hessian.delta(),
                 augmentation: self.hessian.rho(),
@@ -510,6 +528,9 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         if !self.hessian.fill(a, p) {
             return Err(Status::NumericalFailure);
         }
+        if self.settings.globalization == Globalization::TrustRegion {
+            return self.trust_region_iteration();
+        }
         let mut force_elastic = false;
         for attempt in 0..=self.settings.max_retries {
             if attempt > 0 && !self.hessian.increase(self.qp.p_values_mut()) {
@@ -535,11 +556,10 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                     stalled,
                 } => {
                     let accepted = match self.settings.globalization {
-                        Globalization::Merit => {
-                            self.merit_line_search(slope, prediction.allowance, elastic)?
-                        }
                         Globalization::Funnel => self.funnel_line_search(&prediction, elastic)?,
                         Globalization::Filter => self.filter_line_search(&prediction, elastic)?,
+                        // Merit (the trust region has its own iteration, above).
+                        _ => self.merit_line_search(slope, prediction.allowance, elastic)?,
                     };
                     if accepted {
                         return self.track_stall(stalled);
@@ -560,8 +580,10 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
     /// Starts the restoration phase at the current iterate, with `objective_weight` on the
     /// objective's gradient in its QPs, and takes its first step.
     fn enter_restoration(&mut self, objective_weight: f64) -> Result<(), Status> {
-        if self.settings.globalization == Globalization::Filter {
-            self.filter.augment(self.f, self.theta);
+        match self.settings.globalization {
+            Globalization::Filter => self.filter.augment(self.f, self.theta),
+            Globalization::TrustRegion => self.reset_trust_region(),
+            Globalization::Funnel | Globalization::Merit => {}
         }
         self.restoration = Some(Restoration {
             theta_entry: self.theta,
@@ -715,19 +737,21 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
     }
 
     /// Ends the solve as infeasible at a stationary point of the violation, except that the
-    /// merit globalisation's verdict (from elastic QPs carrying the regularised Lagrangian
-    /// Hessian, whose regularisation after huge multipliers can shrink every step to
-    /// nothing) is first checked by the restoration phase, whose proximal-only QPs see the
-    /// violation alone: it reports infeasibility at its own stationary point, or restores.
+    /// verdict of the merit and trust-region globalisations (from elastic QPs carrying the
+    /// regularised Lagrangian Hessian, whose regularisation after huge multipliers can
+    /// shrink every step to nothing, and for the trust region a small radius) is first
+    /// checked by the restoration phase, whose proximal-only QPs see the violation alone:
+    /// it reports infeasibility at its own stationary point, or restores.
     fn infeasible_verdict(&mut self) -> Result<(), Status> {
-        if self.settings.globalization == Globalization::Merit && self.restoration.is_none() {
+        if !self.settings.globalization.has_restoration() && self.restoration.is_none() {
             return self.enter_restoration(0.0);
         }
         Err(Status::Infeasible)
     }
 
-    /// Solves the QP (elastic if it is infeasible or `force_elastic`), extracts the step and
-    /// multipliers and updates the penalty.
+    /// Solves the QP (elastic if it is infeasible or `force_elastic`, and for the trust
+    /// region if its multipliers exceed the penalty), extracts the step and multipliers and
+    /// updates the penalty.
     fn direction(&mut self, force_elastic: bool) -> Direction {
         self.load_linearization(false);
         // At an infeasible iterate a QP with huge multipliers starts the restoration phase,
@@ -749,7 +773,10 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         };
         let elastic = force_elastic
             || match outcome {
-                QpOutcome::Solved => false,
+                QpOutcome::Solved => {
+                    self.settings.globalization == Globalization::TrustRegion
+                        && self.multipliers_exceed_penalty()
+                }
                 QpOutcome::Infeasible if self.settings.globalization.has_restoration() => {
                     return Direction::Restore { degenerate: false }
                 }
@@ -799,8 +826,11 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                 // Hessians (regularisation 1e16 and a stalled funnel were measured).
                 return Direction::Restore { degenerate: true };
             }
-            self.penalty
-                .update(grad_d, dpd, self.theta - theta_lin, lambda_max);
+            // The trust region's penalty is steered by its elastic QPs only.
+            if self.settings.globalization != Globalization::TrustRegion {
+                self.penalty
+                    .update(grad_d, dpd, self.theta - theta_lin, lambda_max);
+            }
         }
         let nu = self.penalty.nu();
         let slope = slope(grad_d, nu, self.theta, theta_lin);
@@ -832,6 +862,17 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                     return Direction::Retry;
                 }
             }
+            Globalization::TrustRegion => {
+                // The model's decrease: a step predicting an increase (beyond the QP's
+                // accuracy) comes from the augmented QP, whose linear term is not the
+                // objective's gradient; re-solve without the augmentation.
+                let phi = self.f + nu * self.theta;
+                let noise = QP_NOISE * self.settings.qp_tol * (1.0 + phi.abs());
+                let predicted = prediction.pred_f + nu * prediction.pred_h;
+                if !(predicted.is_finite() && predicted > -noise) {
+                    return Direction::Retry;
+                }
+            }
             Globalization::Filter => {
                 let noise = QP_NOISE * self.settings.qp_tol * (1.0 + self.f.abs() + self.theta);
                 prediction.allowance = noise;
@@ -852,13 +893,15 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
     }
 
     /// The multipliers of the QP's solution (its duals, slacks and the multipliers in the
-    /// NLP's terms, with the augmentation's correction) for the step in `d`.
+    /// NLP's terms, with the augmentation's correction; the trust region's step bounds
+    /// carry none) for the step in `d`.
     fn load_qp_multipliers(&mut self) {
         self.z_rows.copy_from_slice(self.qp.duals());
         self.s_rows.copy_from_slice(self.qp.slacks());
         let (a, b) = self.qp.constraints();
         self.hessian
             .correct_duals(a, self.qp.step(), b, &mut self.z_rows);
+        self.layout.clear_step_duals(&self.y, &mut self.z_rows);
         self.layout.multipliers(
             &self.z_rows,
             &mut self.lambda_qp,

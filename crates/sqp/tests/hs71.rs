@@ -82,6 +82,21 @@ fn hs71_filter_reaches_the_funnel_optimum() {
 }
 
 #[test]
+fn hs71_trust_region_reaches_the_funnel_optimum() {
+    let trust = solve(&[("globalization", "trust_region")]);
+    let funnel = solve(&[("globalization", "funnel")]);
+    check(&trust);
+    assert!((trust.objective - funnel.objective).abs() <= 1e-9 * Hs71::F_STAR);
+    for (a, b) in trust.y.iter().zip(&funnel.y) {
+        assert!((a - b).abs() <= 1e-6, "{:?} vs {:?}", trust.y, funnel.y);
+    }
+    println!(
+        "trust region: {} iterations ({} QPs), funnel: {}",
+        trust.stats.iterations, trust.stats.qp_solves, funnel.stats.iterations
+    );
+}
+
+#[test]
 fn hs71_exact_hessian_inertia_regularization() {
     let r = solve(&[("convexification", "inertia")]);
     check(&r);

@@ -75,7 +75,7 @@ fn invalid_values_name_the_option_and_the_allowed_values() {
         (
             "globalization",
             "sl1qp".into(),
-            "\"funnel\", \"merit\" or \"filter\"",
+            "\"funnel\", \"merit\", \"filter\" or \"trust_region\"",
         ),
         (
             "convexification",

@@ -132,6 +132,18 @@ fn disk_constrained_with_the_filter_from_three_starts() {
 }
 
 #[test]
+fn disk_constrained_with_the_trust_region_from_three_starts() {
+    for y0 in [[0.0, 0.0], [-1.2, 1.0], [3.0, -2.0]] {
+        let r = solve(&[("globalization", "trust_region")], Some(R2), y0);
+        check_constrained(&r);
+        println!(
+            "trust region from {y0:?}: {} iterations",
+            r.stats.iterations
+        );
+    }
+}
+
+#[test]
 fn unconstrained_from_standard_start() {
     let r = solve(&[], None, [-1.2, 1.0]);
     assert_eq!(r.status, Status::Solved, "{r:?}");

@@ -93,6 +93,7 @@ fn second_order_correction_keeps_full_steps() {
         Globalization::Merit,
         Globalization::Funnel,
         Globalization::Filter,
+        Globalization::TrustRegion,
     ] {
         for theta in [0.3, 0.8] {
             let (with, steps_with) = solve(globalization, true, theta);
@@ -116,6 +117,9 @@ fn second_order_correction_keeps_full_steps() {
             if globalization == Globalization::Merit {
                 assert!(with.stats.iterations < without.stats.iterations);
                 assert!(short(&steps_with) < short(&steps_without));
+            } else if globalization == Globalization::TrustRegion {
+                // Without the correction the radius shrinks after rejected full steps.
+                assert!(with.stats.iterations <= without.stats.iterations);
             } else {
                 // The funnel accepts a violation increase inside its bound and the filter
                 // one that the objective pays for, so the full step is often accepted

@@ -129,8 +129,17 @@ fn solver() -> SqpSolver {
 
 #[test]
 fn nonlinear_infeasible_problem_is_reported() {
-    let cases = [("exact", "funnel"), ("bfgs", "funnel"), ("exact", "filter")];
-    for (hessian, globalization) in cases {
+    // The trust region (like merit) reaches the infeasible region's edge through elastic
+    // steps with a growing penalty, whose minimiser x = 2 / (1 + nu) of f + nu theta stops
+    // where the achievable reduction (about x^2) falls below 1e-6 of theta: its point is
+    // the least violation to 1e-6 in theta, within 1e-3 in x.
+    let cases = [
+        ("exact", "funnel", 1e-6),
+        ("bfgs", "funnel", 1e-6),
+        ("exact", "filter", 1e-6),
+        ("exact", "trust_region", 1e-3),
+    ];
+    for (hessian, globalization, x_tol) in cases {
         let mut settings = SqpSettings::default();
         settings.set_option("hessian", hessian.into()).unwrap();
         settings
@@ -146,14 +155,18 @@ fn nonlinear_infeasible_problem_is_reported() {
             "{hessian} {globalization}: {r:?}"
         );
         // The violation x^2 + 1 is minimised at x = 0.
-        assert!(r.y[0].abs() <= 1e-6, "{hessian} {globalization}: {:?}", r.y);
+        assert!(
+            r.y[0].abs() <= x_tol,
+            "{hessian} {globalization}: {:?}",
+            r.y
+        );
         assert!((r.kkt.primal_infeasibility - 1.0).abs() <= 1e-6);
     }
 }
 
 #[test]
 fn linear_infeasible_problem_is_reported() {
-    for globalization in ["funnel", "filter"] {
+    for globalization in ["funnel", "filter", "trust_region"] {
         let mut settings = SqpSettings::default();
         settings
             .set_option("globalization", globalization.into())
