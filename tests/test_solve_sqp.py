@@ -163,23 +163,10 @@ def test_funnel_sqp_solves_one_obstacle_from_the_zero_guess(scheme, nodes):
     ],
 )
 def test_trust_region_sqp_reaches_the_funnel_minimum(task, scheme, nodes, init):
-    """The trust-region Sl1QP ends at the funnel's minimum: same objective, same sides of the
-    obstacles, KKT conditions met. From the zero guess at N = 25 that minimum is IPOPT's
-    (pinned above). (Where it is slow, e.g. two_obstacles from the linear guess, docs/sqp.md
-    says why; these cases it solves in seconds.)"""
-    case = Case("ballbot", task, scheme, nodes, init)
-    prob, guess = problem(case), start(case)
-    kw = dict(scheme=scheme, nodes=nodes, solver="sqp", init=guess)
-    funnel = rt.solve(prob, **kw, options={"globalization": "funnel"})
-    trust = rt.solve(prob, **kw, options={"globalization": "trust_region"})
-    assert funnel.success and trust.success, (funnel.status, trust.status)
-    assert trust.objective == pytest.approx(funnel.objective, rel=1e-6)
-    if (scheme, nodes) in ZERO_GUESS_MINIMA:
-        assert trust.objective == pytest.approx(ZERO_GUESS_MINIMA[(scheme, nodes)], rel=1e-5)
-    assert passes(trust) == passes(funnel)
-    assert trust.stats["primal_infeasibility"] <= 1e-6
-    assert trust.stats["dual_infeasibility"] <= 1e-6
-    assert kkt_residual(trust) <= 1e-5
+    """The trust-region Sl1QP ends at the funnel's minimum (see
+    `assert_reaches_the_funnel_minimum`). Where it is slow, e.g. two_obstacles from the
+    linear guess, docs/sqp.md says why; these cases it solves in seconds."""
+    assert_reaches_the_funnel_minimum(Case("ballbot", task, scheme, nodes, init), "trust_region")
 
 
 @pytest.mark.parametrize(
@@ -193,21 +180,27 @@ def test_trust_region_sqp_reaches_the_funnel_minimum(task, scheme, nodes, init):
 )
 def test_filter_sqp_reaches_the_funnel_minimum(task, scheme, nodes, init):
     """The filter line search (with the same restoration phase) ends at the funnel's
-    minimum: same objective, same sides of the obstacles, KKT conditions met. From the
-    zero guess that minimum is IPOPT's (pinned above)."""
-    case = Case("ballbot", task, scheme, nodes, init)
+    minimum (see `assert_reaches_the_funnel_minimum`)."""
+    assert_reaches_the_funnel_minimum(Case("ballbot", task, scheme, nodes, init), "filter")
+
+
+def assert_reaches_the_funnel_minimum(case: Case, globalization: str) -> None:
+    """The SQP with `globalization` ends at the funnel's minimum: same objective, same sides
+    of the obstacles, KKT conditions met. From the zero guess that minimum is IPOPT's
+    (pinned above)."""
     prob, guess = problem(case), start(case)
-    kw = dict(scheme=scheme, nodes=nodes, solver="sqp", init=guess)
+    kw = dict(scheme=case.scheme, nodes=case.nodes, solver="sqp", init=guess)
     funnel = rt.solve(prob, **kw, options={"globalization": "funnel"})
-    filtered = rt.solve(prob, **kw, options={"globalization": "filter"})
-    assert funnel.success and filtered.success, (funnel.status, filtered.status)
-    assert filtered.objective == pytest.approx(funnel.objective, rel=1e-6)
-    if init == "zero":
-        assert filtered.objective == pytest.approx(ZERO_GUESS_MINIMA[(scheme, nodes)], rel=1e-5)
-    assert passes(filtered) == passes(funnel)
-    assert filtered.stats["primal_infeasibility"] <= 1e-6
-    assert filtered.stats["dual_infeasibility"] <= 1e-6
-    assert kkt_residual(filtered) <= 1e-5
+    other = rt.solve(prob, **kw, options={"globalization": globalization})
+    assert funnel.success and other.success, (funnel.status, other.status)
+    assert other.objective == pytest.approx(funnel.objective, rel=1e-6)
+    if case.init == "zero" and (case.scheme, case.nodes) in ZERO_GUESS_MINIMA:
+        minimum = ZERO_GUESS_MINIMA[(case.scheme, case.nodes)]
+        assert other.objective == pytest.approx(minimum, rel=1e-5)
+    assert passes(other) == passes(funnel)
+    assert other.stats["primal_infeasibility"] <= 1e-6
+    assert other.stats["dual_infeasibility"] <= 1e-6
+    assert kkt_residual(other) <= 1e-5
 
 
 def test_infeasible_time_bounds_end_as_infeasible_at_a_reduced_violation():
