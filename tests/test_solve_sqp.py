@@ -293,6 +293,29 @@ def test_schur_updates_follow_the_iterates_of_refactorisations():
         rt.solve(prob, **kw, options={"qp_schur_max_rows": -1})
 
 
+@pytest.mark.parametrize(
+    "task, scheme, init",
+    [("one_obstacle", "hermite_simpson", "linear"), ("one_obstacle", "trapezoidal", "zero")],
+)
+def test_kkt_inertia_reaches_the_augmented_minimum(task, scheme, init):
+    """Convexification by the inertia of the active-set KKT factorisation (no separate
+    factorisation of P) ends at the minimum the augmented convexification finds, on the
+    same side of the obstacle, meeting the KKT conditions."""
+    prob = rt.tasks.ballbot(task)
+    kw = dict(scheme=scheme, nodes=40, solver="sqp", init=init)
+    kkt = rt.solve(prob, **kw, options={"convexification": "kkt_inertia"})
+    augmented = rt.solve(prob, **kw)
+    assert kkt.success and augmented.success
+    assert kkt.objective == pytest.approx(augmented.objective, rel=1e-6)
+    assert passes(kkt) == passes(augmented)
+    assert kkt.stats["dual_infeasibility"] <= 1e-6
+    assert kkt_residual(kkt) <= 1e-5
+    assert augmented.stats["qp_inertia_corrections"] == 0
+    # The transcription Lagrangian is indefinite, but positive definite on the null space
+    # of the dynamics: most warm QPs take it unshifted.
+    assert kkt.stats["qp_inertia_corrections"] <= kkt.stats["qp_warm_solves"]
+
+
 def test_plain_and_elastic_qps_have_separate_correction_limits():
     """The plain QPs' correction limit does not depend on the elastic QPs' one: with no
     elastic corrections allowed the plain QPs are still solved on their active sets, and

@@ -147,21 +147,24 @@ def _bench_sqp(args: argparse.Namespace) -> int:
     cases = sqp_ratios.default_cases(
         nodes=args.nodes, schemes=args.schemes, quadrotor_nodes=args.quadrotor_nodes
     )
+    variants = [("globalization", name) for name in args.globalization or []] + [
+        ("convexification", name) for name in args.convexification or []
+    ]
     rows_by_name: dict[str, list[dict[str, object]]] = {}
-    for name in args.globalization or [None]:
+    for option, name in variants or [(None, None)]:
         rows = sqp_ratios.compare(
             cases,
             repeats=args.repeats,
             sqp_time_limit=args.time_limit,
             progress=lambda what: print(what, file=sys.stderr, flush=True),
-            sqp_options={"globalization": name} if name else None,
+            sqp_options={option: name} if option else None,
         )
-        if name:
-            print(f"\nglobalization = {name}\n")
+        if option:
+            print(f"\n{option} = {name}\n")
             rows_by_name[name] = rows
         print(sqp_ratios.format_table(rows))
     if len(rows_by_name) > 1:
-        print("\nSQP iterations and SQP/IPOPT time ratio by globalization:\n")
+        print("\nSQP iterations and SQP/IPOPT time ratio by SQP option:\n")
         print(sqp_ratios.format_globalizations(rows_by_name))
     return 0
 
@@ -197,6 +200,7 @@ def _bench_replan(args: argparse.Namespace) -> int:
     )
 
     full = args.full
+    sqp_options = {"convexification": args.convexification} if args.convexification else None
     rows = replan_table(
         tasks=args.tasks or (FULL_TASKS if full else ["ballbot/one_obstacle"]),
         nodes=args.nodes or ([25, 50, 100] if full else [50]),
@@ -208,6 +212,7 @@ def _bench_replan(args: argparse.Namespace) -> int:
         push_state=args.push_state,
         scenarios=args.scenarios,
         seed=args.seed,
+        sqp_options=sqp_options,
     )
     print(format_table(rows))
     if args.replan_every > 0:
@@ -218,6 +223,7 @@ def _bench_replan(args: argparse.Namespace) -> int:
             push=args.push,
             push_state=args.push_state,
             scheme=args.scheme,
+            sqp_options=sqp_options,
         )
         print(format_closed_loop(loop))
     return 0
@@ -427,6 +433,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="run the cases once per SQP globalisation given and compare them (default: "
         "the SQP's default only)",
     )
+    sqp.add_argument(
+        "--convexification",
+        nargs="+",
+        choices=["augmented", "inertia", "gershgorin", "kkt_inertia"],
+        help="run the cases once per Hessian convexification given and compare them "
+        "(after the --globalization runs, if any)",
+    )
     sqp.set_defaults(func=_bench_sqp)
     replan = bench_sub.add_parser(
         "replan",
@@ -452,6 +465,11 @@ def build_parser() -> argparse.ArgumentParser:
     replan.add_argument("--distance", type=float, default=0.05, help="obstacle step [m]")
     replan.add_argument("--push", type=float, default=0.2, help="push on --push-state")
     replan.add_argument("--push-state", default="dphi_r", help="state the push is added to")
+    replan.add_argument(
+        "--convexification",
+        choices=["augmented", "inertia", "gershgorin", "kkt_inertia"],
+        help="the SQP's Hessian convexification (default: the SQP's default)",
+    )
     replan.add_argument(
         "--replan-every",
         type=float,

@@ -61,6 +61,7 @@ def solve_sqp(
         "qp_factorizations": r.qp_factorizations,
         "qp_back_solves": r.qp_back_solves,
         "qp_schur_updates": r.qp_schur_updates,
+        "qp_inertia_corrections": r.qp_inertia_corrections,
         "qp_active_set_time": r.time_qp_active_set,
         "primal_infeasibility": r.primal_infeasibility,
         "dual_infeasibility": r.dual_infeasibility,

@@ -92,6 +92,7 @@ pub struct PySqpResult {
     qp_factorizations: usize,
     qp_back_solves: usize,
     qp_schur_updates: usize,
+    qp_inertia_corrections: usize,
     time_qp_active_set: f64,
     primal_infeasibility: f64,
     dual_infeasibility: f64,
@@ -125,6 +126,7 @@ impl PySqpResult {
             qp_factorizations: stats.qp_factorizations,
             qp_back_solves: stats.qp_back_solves,
             qp_schur_updates: stats.qp_schur_updates,
+            qp_inertia_corrections: stats.qp_inertia_corrections,
             time_qp_active_set: stats.qp_active_set_time.as_secs_f64(),
             primal_infeasibility: result.kkt.primal_infeasibility,
             dual_infeasibility: result.kkt.dual_infeasibility,
@@ -189,6 +191,13 @@ impl PySqpResult {
     #[getter]
     fn qp_schur_updates(&self) -> usize {
         self.qp_schur_updates
+    }
+
+    /// Shifts of the QP Hessian made because a working-set KKT factorisation had the wrong
+    /// inertia (`convexification = "kkt_inertia"`).
+    #[getter]
+    fn qp_inertia_corrections(&self) -> usize {
+        self.qp_inertia_corrections
     }
 
     /// Seconds of the QP time spent in the active-set solves (failed attempts included).

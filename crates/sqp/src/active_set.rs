@@ -37,8 +37,20 @@
 //! (they would be columns with a zero diagonal), and a change between inactive and relaxed
 //! changes the right-hand side only. Its optimality conditions add `|z_r| <= nu` on the
 //! active rows and the sign of the violation on the relaxed ones.
+//!
+//! With inertia control (the `kkt_inertia` convexification) `P` may be indefinite: the
+//! factorisation runs without QDLDL's dynamic regularisation, and a working set is solved
+//! only if its KKT matrix has the inertia `(n, m, 0)` (`m` the rows, each outside `W`
+//! contributing its `-1`), i.e. `P` is positive definite on the null space of `A_W` when
+//! `A_W` has full row rank (Gould). The positive pivots of `D` give the inertia of a
+//! factorisation, Haynsworth's formula that of a Schur-complement update (the `schur`
+//! module). A wrong inertia shifts the `P` block by `delta I`, `delta` from IPOPT's trial
+//! sequence (the `convexify` module's `Regularization`), and refactorises; the shift of a
+//! solved QP is added to the caller's `P` ([`ActiveSetQp::commit_shift`]), so that the
+//! caller's QP is the one solved.
 
-use crate::schur::{Base, RowIndex, SchurComplement};
+use crate::convexify::Regularization;
+use crate::schur::{Base, Bordering, RowIndex, SchurComplement};
 use clarabel::algebra::CscMatrix;
 use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettings};
 use std::collections::hash_map::DefaultHasher;
@@ -130,6 +142,12 @@ impl RowState {
     }
 }
 
+/// The predictions of the next plain and elastic solves.
+pub(crate) struct Prediction {
+    plain: Option<Vec<bool>>,
+    elastic: Option<Vec<RowState>>,
+}
+
 /// The KKT matrix over all rows, its factorisation and the working set it was built for.
 pub(crate) struct ActiveSetQp {
     n: usize,
@@ -161,6 +179,12 @@ pub(crate) struct ActiveSetQp {
     max_border_rows: usize,
     /// Back-solves that cost as much as one factorisation, from the factor's sparsity.
     solves_per_factorization: f64,
+    /// The inertia control's `delta` sequence, if `P` may be indefinite.
+    inertia: Option<Regularization>,
+    /// `delta` added to the `P` block of `factor` beyond the caller's `P`.
+    shift: f64,
+    /// `delta` already added to the caller's `P` since its values last changed.
+    committed: f64,
     /// The predicted active set for the next solve, if any.
     predicted: Option<Vec<bool>>,
     /// The predicted row states for the next elastic solve, if any.
@@ -172,6 +196,8 @@ pub(crate) struct ActiveSetQp {
     pub factorizations: usize,
     /// Working-set changes handled by the Schur complement instead of a factorisation.
     pub schur_updates: usize,
+    /// Shifts of `P` made by the inertia control (each followed by a factorisation).
+    pub inertia_corrections: usize,
     /// QPs solved.
     pub solves: usize,
 }
@@ -233,6 +259,9 @@ impl ActiveSetQp {
             schur: SchurComplement::default(),
             max_border_rows,
             solves_per_factorization: 0.0,
+            inertia: None,
+            shift: 0.0,
+            committed: 0.0,
             predicted: None,
             predicted_elastic: None,
             rhs: vec![0.0; dim],
@@ -240,8 +269,47 @@ impl ActiveSetQp {
             residual: vec![0.0; dim],
             factorizations: 0,
             schur_updates: 0,
+            inertia_corrections: 0,
             solves: 0,
         }
+    }
+
+    /// Turns on inertia control (see the module documentation) with the trial sequence of
+    /// `regularization`.
+    pub(crate) fn with_inertia_control(mut self, regularization: Regularization) -> Self {
+        self.inertia = Some(regularization);
+        self
+    }
+
+    /// With inertia control, the predicted active set and row states (the corrections of a
+    /// failed solve change them), for [`ActiveSetQp::restore`]; `None` without.
+    pub(crate) fn prediction(&self) -> Option<Prediction> {
+        self.inertia.is_some().then(|| Prediction {
+            plain: self.predicted.clone(),
+            elastic: self.predicted_elastic.clone(),
+        })
+    }
+
+    /// Sets the predicted active set and row states to `prediction`.
+    pub(crate) fn restore(&mut self, prediction: Prediction) {
+        self.predicted = prediction.plain;
+        self.predicted_elastic = prediction.elastic;
+    }
+
+    /// Adds the shift of the last solve to the diagonal of `p` (the values of the `P` the
+    /// solve was given), which the factorisation then holds exactly; returns the whole
+    /// `delta` in `p` since its values last changed.
+    pub(crate) fn commit_shift(&mut self, p: &mut [f64]) -> f64 {
+        if self.shift != 0.0 {
+            for (v, &diag) in p.iter_mut().zip(&self.p_diag) {
+                if diag {
+                    *v += self.shift;
+                }
+            }
+            self.committed += self.shift;
+            self.shift = 0.0;
+        }
+        self.committed
     }
 
     /// Back-solves with a factorised KKT matrix (refinement steps and border columns).
@@ -253,13 +321,20 @@ impl ActiveSetQp {
     pub(crate) fn reset_counts(&mut self) {
         self.factorizations = 0;
         self.schur_updates = 0;
+        self.inertia_corrections = 0;
         self.solves = 0;
         self.schur.back_solves = 0;
     }
 
-    /// `P` or `A` changed: the factorisation must be redone.
+    /// `P` or `A` changed: the factorisation must be redone (and the inertia control
+    /// starts its trial sequence for the new `P` at `delta = 0`).
     pub(crate) fn invalidate(&mut self) {
         self.fresh = false;
+        self.shift = 0.0;
+        self.committed = 0.0;
+        if let Some(reg) = self.inertia.as_mut() {
+            reg.restart();
+        }
     }
 
     /// Forgets the predicted active set and row states (the next solve goes to the
@@ -363,7 +438,7 @@ impl ActiveSetQp {
             }
             if !self.fresh || self.working != active {
                 self.working.copy_from_slice(&active);
-                if !self.prepare(data) {
+                if !self.prepare_tracked(data, &mut tried, states.as_slice()) {
                     break;
                 }
             }
@@ -376,10 +451,7 @@ impl ActiveSetQp {
             }
         }
         self.predicted_elastic = Some(states);
-        if solved {
-            self.solves += 1;
-        }
-        solved
+        self.finish(solved)
     }
 
     /// Solves the QP on the predicted active set, correcting it up to `max_changes` times
@@ -404,7 +476,7 @@ impl ActiveSetQp {
             }
             if !self.fresh || self.working != active {
                 self.working.copy_from_slice(&active);
-                if !self.prepare(data) {
+                if !self.prepare_tracked(data, &mut tried, active.as_slice()) {
                     break;
                 }
             }
@@ -417,10 +489,38 @@ impl ActiveSetQp {
             }
         }
         self.predicted = Some(active);
+        self.finish(solved)
+    }
+
+    /// Counts a solved QP; after a failure, drops a shift the caller's `P` does not hold.
+    fn finish(&mut self, solved: bool) -> bool {
         if solved {
             self.solves += 1;
+            if let Some(reg) = self.inertia.as_mut() {
+                reg.accept();
+            }
+        } else if self.shift != 0.0 {
+            self.shift = 0.0;
+            self.fresh = false;
         }
         solved
+    }
+
+    /// [`ActiveSetQp::prepare`]; after a shift of `P` (another QP, whose working sets are
+    /// all new) `tried` restarts from `key`, the current one.
+    fn prepare_tracked<T: Hash + ?Sized>(
+        &mut self,
+        data: &QpData<'_>,
+        tried: &mut Tried,
+        key: &T,
+    ) -> bool {
+        let corrections = self.inertia_corrections;
+        let prepared = self.prepare(data);
+        if prepared && self.inertia_corrections != corrections {
+            *tried = Tried::default();
+            tried.first_visit(key);
+        }
+        prepared
     }
 
     /// Makes the working set solvable: through the Schur complement of the factorised one
@@ -446,14 +546,63 @@ impl ActiveSetQp {
                         a: data.a,
                         rows: &self.rows,
                     };
-                    if self.schur.update(&mut base, &self.working) {
-                        self.schur_updates += 1;
-                        return true;
+                    match self
+                        .schur
+                        .update(&mut base, &self.working, self.inertia.is_some())
+                    {
+                        Bordering::Ready => {
+                            self.schur_updates += 1;
+                            return true;
+                        }
+                        Bordering::WrongInertia => {
+                            if !self.shift_up() {
+                                return false;
+                            }
+                        }
+                        Bordering::Singular => {}
                     }
                 }
             }
         }
-        self.factorize(data)
+        self.factorize_controlled(data)
+    }
+
+    /// [`ActiveSetQp::factorize`], and with inertia control the shifts of `P` until the
+    /// factorisation has the inertia `(n, m, 0)`. False if no factorisation succeeds (or
+    /// the shift would pass `delta_max`).
+    fn factorize_controlled(&mut self, data: &QpData<'_>) -> bool {
+        loop {
+            let factorized = self.factorize(data);
+            if self.inertia.is_none() {
+                return factorized;
+            }
+            let n = self.n;
+            if factorized
+                && self
+                    .factor
+                    .as_ref()
+                    .is_some_and(|f| f.positive_inertia() == n)
+            {
+                return true;
+            }
+            // A failed factorisation of an indefinite matrix is retried shifted, too.
+            if !self.shift_up() {
+                self.fresh = false;
+                return false;
+            }
+        }
+    }
+
+    /// The next `delta` of the inertia control's trial sequence into `shift`; false at
+    /// its end.
+    fn shift_up(&mut self) -> bool {
+        let Some(delta) = self.inertia.as_mut().and_then(Regularization::next_trial) else {
+            return false;
+        };
+        self.shift = delta - self.committed;
+        self.fresh = false;
+        self.inertia_corrections += 1;
+        true
     }
 
     /// Writes the KKT values for the current working set and factorises.
@@ -461,8 +610,9 @@ impl ActiveSetQp {
         self.schur.clear();
         self.base.copy_from_slice(&self.working);
         let values = &mut self.kkt.nzval;
+        let diagonal = STATIC_REG + self.shift;
         for (k, &v) in data.p.nzval.iter().enumerate() {
-            values[self.p_map[k]] = if self.p_diag[k] { v + STATIC_REG } else { v };
+            values[self.p_map[k]] = if self.p_diag[k] { v + diagonal } else { v };
         }
         for (k, &v) in data.a.nzval.iter().enumerate() {
             let row = data.a.rowval[k];
@@ -480,8 +630,10 @@ impl ActiveSetQp {
             None => {
                 let mut signs = vec![1_i8; self.n + self.n_rows];
                 signs[self.n..].fill(-1);
+                // Dynamic regularisation would force the pivots' signs, hiding the inertia.
                 let settings = QDLDLSettings {
                     Dsigns: Some(signs),
+                    regularize_enable: self.inertia.is_none(),
                     ..QDLDLSettings::default()
                 };
                 match QDLDLFactorisation::new(&self.kkt, Some(settings)) {
@@ -519,7 +671,7 @@ impl ActiveSetQp {
             return true;
         }
         // A bordered solve that does not converge is retried on a factorisation.
-        self.schur.len() > 0 && self.factorize(data) && self.refine(data, relaxed)
+        self.schur.len() > 0 && self.factorize_controlled(data) && self.refine(data, relaxed)
     }
 
     /// The iterative refinement of [`ActiveSetQp::solve_kkt`] on the current factorisation
@@ -557,7 +709,8 @@ impl ActiveSetQp {
             for (x, &dx) in self.x.iter_mut().zip(&self.residual) {
                 *x += dx;
             }
-            kkt_residual(data, &self.working, &self.rhs, &self.x, &mut self.residual);
+            let system = (data, self.shift, self.working.as_slice());
+            kkt_residual(system, &self.rhs, &self.x, &mut self.residual);
             norm = self.residual.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
             if !norm.is_finite() || norm <= REFINEMENT_TOL * scale {
                 break;
@@ -691,12 +844,20 @@ fn row_slacks(data: &QpData<'_>, d: &[f64], s: &mut [f64], tol: f64) -> f64 {
 }
 
 /// `residual = rhs - K x` for the unregularised KKT matrix of the working set (rows
-/// outside it: `z_r = 0`).
-fn kkt_residual(data: &QpData<'_>, working: &[bool], rhs: &[f64], x: &[f64], residual: &mut [f64]) {
+/// outside it: `z_r = 0`) with `P + shift I`.
+fn kkt_residual(
+    (data, shift, working): (&QpData<'_>, f64, &[bool]),
+    rhs: &[f64],
+    x: &[f64],
+    residual: &mut [f64],
+) {
     let n = data.p.n;
     let (d, z) = x.split_at(n);
     residual.copy_from_slice(rhs);
     let (r_d, r_z) = residual.split_at_mut(n);
+    for (r, &di) in r_d.iter_mut().zip(d) {
+        *r -= shift * di;
+    }
     let p = data.p;
     for col in 0..n {
         for k in p.colptr[col]..p.colptr[col + 1] {
@@ -1425,5 +1586,255 @@ mod tests {
         solver.working.copy_from_slice(&working);
         solver.prepare(&data);
         assert_eq!((solver.factorizations, solver.schur_updates), (2, 0));
+    }
+
+    /// The regularisation sequence of the default settings.
+    fn default_regularization() -> Regularization {
+        Regularization::new(&crate::settings::SqpSettings::default())
+    }
+
+    /// An orthogonal `n x n` matrix (columns): the Householder reflection of a random
+    /// vector.
+    fn orthogonal(n: usize, rng: &mut Lcg) -> Vec<Vec<f64>> {
+        let v: Vec<f64> = (0..n).map(|_| rng.next()).collect();
+        let vv: f64 = v.iter().map(|x| x * x).sum();
+        (0..n)
+            .map(|c| {
+                (0..n)
+                    .map(|r| f64::from(u8::from(r == c)) - 2.0 * v[r] * v[c] / vv)
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// The QP with `P = Q diag(lambda) Q'` and rows `q_(cols[r])'` (the `r`-th row the
+    /// eigenvector of `lambda[cols[r]]`), all inequalities, `b = 1`, random `q`.
+    fn spectral_qp(seed: u64, lambda: &[f64], cols: &[usize]) -> RandomQp {
+        let n = lambda.len();
+        let mut rng = Lcg(seed);
+        let q_mat = orthogonal(n, &mut rng);
+        let p = dense_csc(n, n, |r, c| {
+            (r <= c).then(|| (0..n).map(|k| q_mat[k][r] * lambda[k] * q_mat[k][c]).sum())
+        });
+        let a = dense_csc(cols.len(), n, |r, c| Some(q_mat[cols[r]][c]));
+        let q = (0..n).map(|_| rng.next()).collect();
+        RandomQp {
+            p,
+            a,
+            q,
+            b: vec![1.0; cols.len()],
+            n_eq: 0,
+        }
+    }
+
+    /// The number of positive eigenvalues of the factorised KKT matrix of `working`,
+    /// assembled densely as [`ActiveSetQp::factorize`] assembles it.
+    fn dense_positive_eigenvalues(qp: &RandomQp, working: &[bool]) -> usize {
+        let (n, m) = (qp.a.n, qp.a.m);
+        let mut k = nalgebra::DMatrix::<f64>::zeros(n + m, n + m);
+        for col in 0..n {
+            for idx in qp.p.colptr[col]..qp.p.colptr[col + 1] {
+                let row = qp.p.rowval[idx];
+                k[(row, col)] = qp.p.nzval[idx];
+                k[(col, row)] = qp.p.nzval[idx];
+            }
+            k[(col, col)] += STATIC_REG;
+            for idx in qp.a.colptr[col]..qp.a.colptr[col + 1] {
+                let row = qp.a.rowval[idx];
+                if working[row] {
+                    k[(n + row, col)] = qp.a.nzval[idx];
+                    k[(col, n + row)] = qp.a.nzval[idx];
+                }
+            }
+        }
+        for (r, &w) in working.iter().enumerate() {
+            k[(n + r, n + r)] = if w { -STATIC_REG } else { -1.0 };
+        }
+        k.symmetric_eigenvalues()
+            .iter()
+            .filter(|&&v| v > 0.0)
+            .count()
+    }
+
+    #[test]
+    fn kkt_inertia_counts_the_reduced_hessians_eigenvalues() {
+        // Rows 0..4 are the eigenvectors of -2, -0.5, 3 and -1: a working set has the KKT
+        // inertia (n, m, 0) exactly when it holds the rows of all three negative ones, and
+        // in general n - (negative eigenvalues outside the rows of W) positive eigenvalues.
+        let lambda = [3.0, -2.0, 1.5, -0.5, 2.0, 1.0, 4.0, -1.0];
+        let cols = [1, 3, 0, 7];
+        let qp = spectral_qp(11, &lambda, &cols);
+        let data = data_of(&qp);
+        let n = lambda.len();
+        let expected = |working: &[bool]| {
+            let held: Vec<usize> = (0..cols.len())
+                .filter(|&r| working[r])
+                .map(|r| cols[r])
+                .collect();
+            n - (0..n)
+                .filter(|j| lambda[*j] < 0.0 && !held.contains(j))
+                .count()
+        };
+        let sets: Vec<Vec<bool>> = (0..16_u32)
+            .map(|mask| (0..4).map(|r| mask & (1 << r) != 0).collect())
+            .collect();
+        let mut solver =
+            ActiveSetQp::new(&qp.p, &qp.a, 0, 0).with_inertia_control(default_regularization());
+        for working in &sets {
+            solver.working.copy_from_slice(working);
+            assert!(solver.factorize(&data));
+            let factor = solver.factor.as_ref().unwrap();
+            let positive = factor.positive_inertia();
+            assert_eq!(positive, expected(working), "{working:?}");
+            assert_eq!(
+                positive,
+                dense_positive_eigenvalues(&qp, working),
+                "{working:?}"
+            );
+        }
+
+        // Haynsworth through the Schur complement: from the factorisation of a working set
+        // of the right inertia, a bordered working set is ready exactly when it has the
+        // right inertia, too.
+        let base = [true, true, false, true];
+        let (mut ready, mut wrong) = (0, 0);
+        for working in &sets {
+            solver.working.copy_from_slice(&base);
+            assert!(solver.factorize(&data));
+            let factor = solver.factor.as_mut().unwrap();
+            assert_eq!(factor.positive_inertia(), n);
+            let mut bordered = Base {
+                factor,
+                working: &base,
+                a: &qp.a,
+                rows: &solver.rows,
+            };
+            let outcome = solver.schur.update(&mut bordered, working, true);
+            if expected(working) == n {
+                assert_eq!(outcome, Bordering::Ready, "{working:?}");
+                ready += 1;
+            } else {
+                assert_eq!(outcome, Bordering::WrongInertia, "{working:?}");
+                wrong += 1;
+            }
+        }
+        assert_eq!((ready, wrong), (2, 14));
+    }
+
+    /// `qp` with `delta` added to the diagonal of `P`.
+    fn shifted_qp(qp: &RandomQp, delta: f64) -> RandomQp {
+        let mut p = qp.p.clone();
+        for col in 0..p.n {
+            for k in p.colptr[col]..p.colptr[col + 1] {
+                if p.rowval[k] == col {
+                    p.nzval[k] += delta;
+                }
+            }
+        }
+        RandomQp {
+            p,
+            a: qp.a.clone(),
+            q: qp.q.clone(),
+            b: qp.b.clone(),
+            n_eq: qp.n_eq,
+        }
+    }
+
+    /// Solves `qp` from `prediction` with inertia control and up to 20 corrections: the
+    /// solution, the working set, the shift committed to `P` and the inertia corrections.
+    fn solve_with_inertia_control(
+        qp: &RandomQp,
+        prediction: &[bool],
+    ) -> Option<(Primal, Vec<bool>, f64, usize)> {
+        let (n, rows) = (qp.a.n, qp.a.m);
+        let mut solver = ActiveSetQp::new(&qp.p, &qp.a, qp.n_eq, 40)
+            .with_inertia_control(default_regularization());
+        solver.predicted = Some(prediction.to_vec());
+        let (mut d, mut z, mut s) = (vec![0.0; n], vec![0.0; rows], vec![0.0; rows]);
+        let mut out = QpSolution {
+            d: &mut d,
+            z: &mut z,
+            s: &mut s,
+        };
+        if !solver.solve(&data_of(qp), &mut out, 20, 1e-9) {
+            return None;
+        }
+        let mut p = qp.p.nzval.clone();
+        let delta = solver.commit_shift(&mut p);
+        let shifted = shifted_qp(qp, delta);
+        assert!(max_diff(&p, &shifted.p.nzval) == 0.0, "the committed shift");
+        Some((
+            (d, z, s),
+            solver.working.clone(),
+            delta,
+            solver.inertia_corrections,
+        ))
+    }
+
+    #[test]
+    fn a_nonconvex_qp_gets_the_shift_its_working_set_needs() {
+        // Negative curvature along eigenvectors no row covers: the reduced Hessian of
+        // every working set is indefinite until the shift exceeds 2.
+        let lambda = [3.0, -2.0, 1.5, -0.5, 2.0, 1.0, 4.0, 0.5];
+        for seed in 0..10 {
+            let qp = spectral_qp(30 + seed, &lambda, &[0, 2, 4]);
+            let none = vec![false; 3];
+            let ((d, z, s), working, delta, corrections) =
+                solve_with_inertia_control(&qp, &none).expect("solved with a shift");
+            assert!(corrections >= 1, "seed {seed}");
+            assert!(
+                delta > 2.0 && delta < 2.0 * 100.0,
+                "seed {seed}: delta {delta}"
+            );
+            let shifted = shifted_qp(&qp, delta);
+            let violation = kkt_violation(&shifted, &d, &z, &s);
+            assert!(violation < 1e-9, "seed {seed}: KKT violated by {violation}");
+            let n = lambda.len();
+            assert_eq!(
+                dense_positive_eigenvalues(&shifted, &working),
+                n,
+                "seed {seed}"
+            );
+        }
+
+        // Negative curvature only along equality rows (as the dynamics of a transcription):
+        // no shift, and the solution meets the unshifted QP's optimality conditions.
+        for seed in 0..10 {
+            let qp = RandomQp {
+                n_eq: 2,
+                ..spectral_qp(50 + seed, &lambda, &[1, 3, 0, 7])
+            };
+            let ((d, z, s), _, delta, corrections) =
+                solve_with_inertia_control(&qp, &[true, true, false, false]).expect("solved");
+            assert_eq!(
+                (delta, corrections),
+                (0.0, 0),
+                "seed {seed}: no shift needed"
+            );
+            let violation = kkt_violation(&qp, &d, &z, &s);
+            assert!(violation < 1e-9, "seed {seed}: KKT violated by {violation}");
+        }
+    }
+
+    #[test]
+    fn inertia_control_leaves_convex_qps_unchanged() {
+        let mut compared = 0;
+        for seed in 0..20 {
+            let qp = random_qp(800 + seed, 12, 3, 10);
+            let equalities_only: Vec<bool> = (0..qp.a.m).map(|r| r < qp.n_eq).collect();
+            let plain = solve_from(&qp, &equalities_only, 20);
+            let controlled = solve_with_inertia_control(&qp, &equalities_only);
+            assert_eq!(plain.is_some(), controlled.is_some(), "seed {seed}");
+            if let (Some((d0, z0, _)), Some(((d, z, s), _, delta, corrections))) =
+                (plain, controlled)
+            {
+                assert_eq!((delta, corrections), (0.0, 0), "seed {seed}");
+                assert!(kkt_violation(&qp, &d, &z, &s) < 1e-9, "seed {seed}");
+                assert!(max_diff(&d, &d0) < 1e-9, "seed {seed}: steps differ");
+                assert!(max_diff(&z, &z0) < 1e-9, "seed {seed}: multipliers differ");
+                compared += 1;
+            }
+        }
+        assert!(compared >= 10, "only {compared} solved");
     }
 }

@@ -61,30 +61,50 @@ impl Regularization {
     /// The smallest `delta` of the trial sequence `0, start, start*k, ...` accepted by
     /// `is_definite`, or `None` beyond `delta_max`.
     pub(crate) fn search(&mut self, mut is_definite: impl FnMut(f64) -> bool) -> Option<f64> {
-        if is_definite(0.0) {
-            self.current = 0.0;
-            return Some(0.0);
-        }
-        let first = self.last == 0.0;
-        let mut delta = if first {
-            self.init
-        } else {
-            (self.decrease * self.last).max(self.min)
-        };
-        let growth = if first {
-            self.increase_first
-        } else {
-            self.increase
-        };
-        while delta <= self.max {
-            if is_definite(delta) {
-                self.last = delta;
-                self.current = delta;
-                return Some(delta);
+        self.restart();
+        loop {
+            if is_definite(self.current) {
+                self.accept();
+                return Some(self.current);
             }
-            delta *= growth;
+            self.next_trial()?;
         }
-        None
+    }
+
+    /// Starts the trial sequence of a new matrix: `delta = 0`.
+    pub(crate) fn restart(&mut self) {
+        self.current = 0.0;
+    }
+
+    /// The trial after `current` was rejected: `delta_init` (no earlier `delta`) or
+    /// `max(delta_min, delta_decrease * last)` after 0, else `current` times
+    /// `delta_increase_first` (no earlier `delta`) or `delta_increase`; `None` (with
+    /// `current` kept) beyond `delta_max`.
+    pub(crate) fn next_trial(&mut self) -> Option<f64> {
+        let first = self.last == 0.0;
+        let next = if self.current == 0.0 {
+            if first {
+                self.init
+            } else {
+                (self.decrease * self.last).max(self.min)
+            }
+        } else if first {
+            self.current * self.increase_first
+        } else {
+            self.current * self.increase
+        };
+        if next > self.max {
+            return None;
+        }
+        self.current = next;
+        Some(next)
+    }
+
+    /// `current` was accepted: a nonzero value starts the next matrix's trial sequence.
+    pub(crate) fn accept(&mut self) {
+        if self.current > 0.0 {
+            self.last = self.current;
+        }
     }
 
     /// After a failed QP or line search: a larger `delta`, or `None` beyond `delta_max`.

@@ -49,6 +49,9 @@ pub(crate) struct HessianModel {
     inertia: Option<InertiaTest>,
     augmentation: Option<Augmentation>,
     reg: Regularization,
+    /// `P` holds the unconvexified `H` for the active-set solve's inertia control
+    /// ([`Convexification::KktInertia`]); [`HessianModel::convexify`] has not run on it.
+    unconvexified: bool,
 }
 
 /// Upper-triangular CSC pattern of the coordinates `(col, row)` plus the diagonal, with
@@ -114,8 +117,11 @@ impl HessianModel {
                     (r.max(c), r.min(c))
                 };
                 let mut coords: Vec<(usize, usize)> = (0..hess_rows.len()).map(upper).collect();
-                let augmentation = (settings.convexification == Convexification::Augmented)
-                    .then(|| WorkingSet::new(a, n_eq));
+                let augmentation = matches!(
+                    settings.convexification,
+                    Convexification::Augmented | Convexification::KktInertia
+                )
+                .then(|| WorkingSet::new(a, n_eq));
                 if let Some(ws) = &augmentation {
                     coords.extend(ws.coordinates());
                 }
@@ -154,9 +160,9 @@ impl HessianModel {
             aug.gram = vec![0.0; nnz];
         }
         let inertia = match convexification {
-            Some(Convexification::Augmented | Convexification::Inertia) => {
-                Some(InertiaTest::new(&pattern)?)
-            }
+            Some(
+                Convexification::Augmented | Convexification::Inertia | Convexification::KktInertia,
+            ) => Some(InertiaTest::new(&pattern)?),
             _ => None,
         };
         Ok(Self {
@@ -170,6 +176,7 @@ impl HessianModel {
             inertia,
             augmentation,
             reg: Regularization::new(settings),
+            unconvexified: false,
         })
     }
 
@@ -208,6 +215,7 @@ impl HessianModel {
     /// found.
     pub(crate) fn fill(&mut self, a: &[f64], p: &mut [f64]) -> bool {
         self.load();
+        self.unconvexified = false;
         match self.convexification {
             None => {}
             Some(Convexification::Gershgorin) => gershgorin_shift(
@@ -221,6 +229,15 @@ impl HessianModel {
                 return self.try_augmentation(a, p) || self.search(p);
             }
             Some(Convexification::Inertia) => return self.search(p),
+            Some(Convexification::KktInertia) => {
+                if let Some(aug) = &mut self.augmentation {
+                    aug.rho = 0.0;
+                }
+                self.reg.clear();
+                p.copy_from_slice(&self.hess);
+                self.unconvexified = true;
+                return true;
+            }
         }
         let delta = self.reg.decayed();
         shifted(&self.base, &self.diag, delta, p);
@@ -310,9 +327,27 @@ impl HessianModel {
             .is_some()
     }
 
-    /// After a failure: `P` without augmentation if it had some, else with a larger
-    /// `delta`; false beyond `delta_max`.
-    pub(crate) fn increase(&mut self, p: &mut [f64]) -> bool {
+    /// Convexifies an unconvexified `P` (see [`Convexification::KktInertia`]) as
+    /// [`Convexification::Augmented`] does, adding the augmentation's term to `q`; no effect
+    /// on a `P` convexified already. False if no regularisation was found.
+    pub(crate) fn convexify(&mut self, a: &[f64], b: &[f64], p: &mut [f64], q: &mut [f64]) -> bool {
+        if !self.unconvexified {
+            return true;
+        }
+        self.unconvexified = false;
+        let convex = self.try_augmentation(a, p) || self.search(p);
+        self.augment_q(a, b, q);
+        convex
+    }
+
+    /// After a failure: an unconvexified `P` convexified (without the augmentation's term
+    /// in `q`, which the caller loads next), `P` without augmentation if it had some, else
+    /// with a larger `delta`; false beyond `delta_max`.
+    pub(crate) fn increase(&mut self, a: &[f64], p: &mut [f64]) -> bool {
+        if self.unconvexified {
+            self.unconvexified = false;
+            return self.try_augmentation(a, p) || self.search(p);
+        }
         if let Some(aug) = &mut self.augmentation {
             if aug.rho > 0.0 {
                 aug.rho = 0.0;

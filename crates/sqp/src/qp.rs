@@ -13,12 +13,30 @@
 //! penalties stay well conditioned. It is always feasible (take `d = 0`).
 
 use crate::active_set::{ActiveSetQp, QpData, QpSolution};
+use crate::convexify::Regularization;
 use crate::layout::Layout;
-use crate::settings::SqpSettings;
+use crate::settings::{Convexification, HessianMode, SqpSettings};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::{Duration, Instant};
+
+/// Working-set corrections of the first active-set attempt on a `P` that only the inertia
+/// control may take as it is: a working set that takes more is usually far from the QP's
+/// (the shifts of `P` that dropped rows bring each change the QP), and the convexified QP
+/// retried from the same prediction needs fewer factorisations (measured 3 against 10
+/// and 40 on the ballbot's two_obstacles tasks).
+const FIRST_ATTEMPT_CHANGES: usize = 3;
+
+/// The correction limit of the first active-set attempt: [`FIRST_ATTEMPT_CHANGES`] with
+/// inertia control (`retried`: a convexified retry follows), else no limit beyond the QP's.
+fn first_attempt_changes(retried: bool) -> usize {
+    if retried {
+        FIRST_ATTEMPT_CHANGES
+    } else {
+        usize::MAX
+    }
+}
 
 /// How a QP solve ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -97,6 +115,8 @@ pub(crate) struct QpCounts {
     pub back_solves: usize,
     /// Working-set corrections made by a Schur-complement update, not a factorisation.
     pub schur_updates: usize,
+    /// Shifts of `P` by the active-set solve's inertia control.
+    pub inertia_corrections: usize,
     /// Time in the active-set solve.
     pub active_set_time: Duration,
 }
@@ -145,9 +165,16 @@ impl QpSubproblem {
         for &(r, _) in &slacks {
             relaxable[r] = true;
         }
-        let active_set = options
-            .qp_warm_start
-            .then(|| ActiveSetQp::new(&p, &a, layout.n_eq, options.qp_schur_max_rows));
+        let inertia_control = options.hessian == HessianMode::Exact
+            && options.convexification == Convexification::KktInertia;
+        let active_set = options.qp_warm_start.then(|| {
+            let qp = ActiveSetQp::new(&p, &a, layout.n_eq, options.qp_schur_max_rows);
+            if inertia_control {
+                qp.with_inertia_control(Regularization::new(options))
+            } else {
+                qp
+            }
+        });
         Self {
             n,
             n_eq: layout.n_eq,
@@ -264,6 +291,7 @@ impl QpSubproblem {
             counts.factorizations = s.factorizations;
             counts.back_solves = s.back_solves();
             counts.schur_updates = s.schur_updates;
+            counts.inertia_corrections = s.inertia_corrections;
         }
         counts
     }
@@ -290,27 +318,39 @@ impl QpSubproblem {
     }
 
     /// Solves the plain QP: on the predicted active set if that succeeds, else with
-    /// Clarabel. Either way the solution's active set becomes the next prediction.
-    pub(crate) fn solve(&mut self) -> QpOutcome {
-        self.solve_within(None)
-    }
-
-    /// [`QpSubproblem::solve`], except that Clarabel stops after `clarabel_iterations`
+    /// Clarabel. Either way the solution's active set becomes the next prediction. Before
+    /// Clarabel, `convexify(A, b, P, q)` makes the QP convex ([`convex_as_given`] if `P` is;
+    /// an indefinite `P` only the active-set solve's inertia control may take as it is);
+    /// if it returns false, the solve fails. A `P` it changes is tried on the predicted
+    /// active set again before Clarabel. Clarabel stops after `clarabel_iterations`
     /// (`None`: its own limit). A QP still unsolved then ends [`QpOutcome::Unfinished`] with
     /// Clarabel's last iterate as step and duals; [`QpSubproblem::solve_cold`] finishes it.
     /// A nearly degenerate QP (multipliers of 1e10) can take Clarabel 200 iterations where
     /// a regular one takes 15 to 35, and the caller may need no more than the size of its
     /// multipliers.
-    pub(crate) fn solve_within(&mut self, clarabel_iterations: Option<usize>) -> QpOutcome {
+    pub(crate) fn solve_within(
+        &mut self,
+        clarabel_iterations: Option<usize>,
+        convexify: &mut Convexify<'_>,
+    ) -> QpOutcome {
         let start = Instant::now();
-        if let Some(active_set) = self.active_set.as_mut() {
-            let (data, mut out) = warm_view(&self.plain, &mut self.d, &mut self.z, &mut self.s);
-            let solved = active_set.solve(&data, &mut out, self.active_set_changes, self.qp_tol);
-            self.active_set_elapsed += start.elapsed();
-            if solved {
-                active_set.predict(&self.z, &self.s);
-                return self.finish(start, 0, QpOutcome::Solved);
+        let prediction = self.active_set.as_ref().and_then(ActiveSetQp::prediction);
+        let first = first_attempt_changes(prediction.is_some());
+        if self.solve_plain_warm(first) {
+            return self.finish(start, 0, QpOutcome::Solved);
+        }
+        match self.convexify_for_clarabel(convexify) {
+            None => return self.finish(start, 0, QpOutcome::Failed),
+            Some(true) => {
+                if let (Some(active_set), Some(prediction)) = (self.active_set.as_mut(), prediction)
+                {
+                    active_set.restore(prediction);
+                    if self.solve_plain_warm(usize::MAX) {
+                        return self.finish(start, 0, QpOutcome::Solved);
+                    }
+                }
             }
+            Some(false) => {}
         }
         let Some(cap) = clarabel_iterations else {
             return self.solve_clarabel(start);
@@ -371,24 +411,26 @@ impl QpSubproblem {
     /// (see [`ActiveSetQp::solve_elastic`]), else with Clarabel. The duals are returned
     /// unscaled (bounded by `nu` in magnitude for the constraint rows). The solution's row
     /// states predict the next elastic QP, and its active and relaxed rows the next plain
-    /// QP's active set.
-    pub(crate) fn solve_elastic(&mut self, nu: f64) -> QpOutcome {
+    /// QP's active set. `convexify` as for [`QpSubproblem::solve_within`].
+    pub(crate) fn solve_elastic(&mut self, nu: f64, convexify: &mut Convexify<'_>) -> QpOutcome {
         let start = Instant::now();
-        if let Some(active_set) = self.active_set.as_mut() {
-            let (data, mut out) = warm_view(&self.plain, &mut self.d, &mut self.z, &mut self.s);
-            let elastic = (nu, self.relaxable.as_slice());
-            let solved = active_set.solve_elastic(
-                &data,
-                elastic,
-                &mut out,
-                self.elastic_active_set_changes,
-                self.qp_tol,
-            );
-            self.active_set_elapsed += start.elapsed();
-            if solved {
-                active_set.predict_from_elastic();
-                return self.finish(start, 0, QpOutcome::Solved);
+        let prediction = self.active_set.as_ref().and_then(ActiveSetQp::prediction);
+        let first = first_attempt_changes(prediction.is_some());
+        if self.solve_elastic_warm(nu, first) {
+            return self.finish(start, 0, QpOutcome::Solved);
+        }
+        match self.convexify_for_clarabel(convexify) {
+            None => return self.finish(start, 0, QpOutcome::Failed),
+            Some(true) => {
+                if let (Some(active_set), Some(prediction)) = (self.active_set.as_mut(), prediction)
+                {
+                    active_set.restore(prediction);
+                    if self.solve_elastic_warm(nu, usize::MAX) {
+                        return self.finish(start, 0, QpOutcome::Solved);
+                    }
+                }
             }
+            Some(false) => {}
         }
         let (n, n_rows) = (self.n, self.n_rows);
         if self.elastic.is_none() {
@@ -437,6 +479,57 @@ impl QpSubproblem {
         self.finish(start, iters, outcome)
     }
 
+    /// The plain QP's active-set solve on the predicted active set; on success the shift
+    /// of its inertia control is in `P` and the solution predicts the next active set.
+    fn solve_plain_warm(&mut self, limit: usize) -> bool {
+        let start = Instant::now();
+        let Some(active_set) = self.active_set.as_mut() else {
+            return false;
+        };
+        let (data, mut out) = warm_view(&self.plain, &mut self.d, &mut self.z, &mut self.s);
+        let changes = self.active_set_changes.min(limit);
+        let solved = active_set.solve(&data, &mut out, changes, self.qp_tol);
+        self.active_set_elapsed += start.elapsed();
+        if solved {
+            active_set.commit_shift(&mut self.plain.p.nzval);
+            active_set.predict(&self.z, &self.s);
+        }
+        solved
+    }
+
+    /// [`QpSubproblem::solve_plain_warm`] for the elastic QP with penalty `nu`.
+    fn solve_elastic_warm(&mut self, nu: f64, limit: usize) -> bool {
+        let start = Instant::now();
+        let Some(active_set) = self.active_set.as_mut() else {
+            return false;
+        };
+        let (data, mut out) = warm_view(&self.plain, &mut self.d, &mut self.z, &mut self.s);
+        let elastic = (nu, self.relaxable.as_slice());
+        let changes = self.elastic_active_set_changes.min(limit);
+        let solved = active_set.solve_elastic(&data, elastic, &mut out, changes, self.qp_tol);
+        self.active_set_elapsed += start.elapsed();
+        if solved {
+            active_set.commit_shift(&mut self.plain.p.nzval);
+            active_set.predict_from_elastic();
+        }
+        solved
+    }
+
+    /// Runs `convexify` on the plain QP's data: `None` if it fails, else whether it changed
+    /// `P` (which invalidates the active-set factorisation).
+    fn convexify_for_clarabel(&mut self, convexify: &mut Convexify<'_>) -> Option<bool> {
+        let old = self.plain.p.nzval.clone();
+        let plain = &mut self.plain;
+        if !convexify(&plain.a.nzval, &plain.b, &mut plain.p.nzval, &mut plain.q) {
+            return None;
+        }
+        let changed = plain.p.nzval != old;
+        if changed {
+            self.invalidate();
+        }
+        Some(changed)
+    }
+
     fn finish(&mut self, start: Instant, iters: usize, outcome: QpOutcome) -> QpOutcome {
         self.elapsed += start.elapsed();
         self.iterations += iters;
@@ -480,6 +573,15 @@ impl QpSubproblem {
             cones: cones(self.n_eq, n_rows + n_t - self.n_eq),
         }
     }
+}
+
+/// Makes a QP convex before Clarabel solves it: `(A, b, P, q)` values in, `P` and `q`
+/// changed in place; false if no convexification was found.
+pub(crate) type Convexify<'a> = dyn FnMut(&[f64], &[f64], &mut [f64], &mut [f64]) -> bool + 'a;
+
+/// The [`Convexify`] of a QP whose `P` is positive semidefinite as it is.
+pub(crate) fn convex_as_given(_: &[f64], _: &[f64], _: &mut [f64], _: &mut [f64]) -> bool {
+    true
 }
 
 /// The constraint matrix `A` of the layout's rows (constant entries for the variable
@@ -664,7 +766,10 @@ mod tests {
     #[test]
     fn a_capped_solve_stops_unfinished_and_the_cold_solve_finishes_it() {
         let mut reference = small_qp();
-        assert_eq!(reference.solve(), QpOutcome::Solved);
+        assert_eq!(
+            reference.solve_within(None, &mut convex_as_given),
+            QpOutcome::Solved
+        );
         assert!(stationarity(&reference) < 1e-8);
         let (d, z) = (reference.step().to_vec(), reference.duals().to_vec());
         // Both rows bind (without the inequality d1 - d0 would be 23/22): on them
@@ -676,7 +781,10 @@ mod tests {
         );
 
         let mut capped = small_qp();
-        assert_eq!(capped.solve_within(Some(1)), QpOutcome::Unfinished);
+        assert_eq!(
+            capped.solve_within(Some(1), &mut convex_as_given),
+            QpOutcome::Unfinished
+        );
         assert!(capped.step().iter().all(|v| v.is_finite()));
         assert_eq!(capped.solve_cold(), QpOutcome::Solved);
         assert_eq!(capped.solves, 1, "the cold solve continues the capped one");
@@ -690,7 +798,10 @@ mod tests {
         }
 
         let mut generous = small_qp();
-        assert_eq!(generous.solve_within(Some(1000)), QpOutcome::Solved);
+        assert_eq!(
+            generous.solve_within(Some(1000), &mut convex_as_given),
+            QpOutcome::Solved
+        );
         assert!(max_diff(generous.step(), &d) < 1e-12);
     }
 

@@ -83,6 +83,10 @@ pub struct SolveStats {
     /// Working-set corrections solved through a Schur complement of an earlier
     /// factorisation instead of a new one.
     pub qp_schur_updates: usize,
+    /// Shifts `delta I` of the QP Hessian made because a working-set KKT factorisation had
+    /// the wrong inertia (`convexification = "kkt_inertia"` only), each followed by a
+    /// factorisation.
+    pub qp_inertia_corrections: usize,
     /// Of the QP time, the time in the active-set solves (failed attempts included).
     pub qp_active_set_time: Duration,
     /// Wall-time breakdown.

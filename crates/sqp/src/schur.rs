@@ -19,6 +19,14 @@
 //! `S w = g - B' K0^-1 f`. Each border column costs one back-solve with `K0` when it is
 //! added; a solve costs one back-solve, a dense `|B| x |B|` solve and `dim |B|` more
 //! operations.
+//!
+//! The inertia of the bordered matrix `M` follows from Haynsworth's formula
+//! `In(M) = In(K0) + In(S)`. If `K0` has the inertia of a working-set KKT matrix whose
+//! Hessian is positive definite on the null space of its rows (`dim(P)` positive
+//! eigenvalues, one negative per row), `M` has that property for `W` exactly when `S` has
+//! one negative eigenvalue per joining row and one positive per leaving row: a joining row
+//! adds a row to the working set (and its decoupled equation stays in `K0`), a leaving row
+//! removes one and adds the pair `(z_r, w_r)` of inertia `(1, 1)`.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::qdldl::QDLDLFactorisation;
@@ -72,6 +80,18 @@ struct Border {
     joins: bool,
 }
 
+/// How [`SchurComplement::update`] ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Bordering {
+    /// The bordered system is ready to solve.
+    Ready,
+    /// `S` is singular or not finite (borders cleared).
+    Singular,
+    /// The inertia check was asked for and `S` has the wrong inertia (borders kept): the
+    /// working set's Hessian is not positive definite on the null space of its rows.
+    WrongInertia,
+}
+
 /// The border columns of the changed rows, their back-solves and the Schur complement.
 #[derive(Default)]
 pub(crate) struct SchurComplement {
@@ -116,9 +136,15 @@ impl SchurComplement {
     }
 
     /// Borders the factorised matrix for `working`: keeps the columns of rows still
-    /// changed, back-solves the new ones and factorises `S`. False (borders cleared) if `S`
-    /// is singular or not finite.
-    pub(crate) fn update(&mut self, base: &mut Base<'_>, working: &[bool]) -> bool {
+    /// changed, back-solves the new ones and factorises `S`. With `check_inertia` (and
+    /// `K0` of the inertia described in the module documentation), also checks that `S` has
+    /// one negative eigenvalue per joining row.
+    pub(crate) fn update(
+        &mut self,
+        base: &mut Base<'_>,
+        working: &[bool],
+        check_inertia: bool,
+    ) -> Bordering {
         let n = base.a.n;
         let dim = base.factor.D.len();
         let mut borders = Vec::new();
@@ -152,7 +178,7 @@ impl SchurComplement {
         self.lu = None;
         let k = self.borders.len();
         if k == 0 {
-            return true;
+            return Bordering::Ready;
         }
         let s = DMatrix::from_fn(k, k, |i, j| {
             -border_dot(self.borders[i], base, &self.columns[j])
@@ -163,6 +189,7 @@ impl SchurComplement {
             .zip(&self.columns)
             .map(|(&border, column)| border_norm(border, base) * norm(column))
             .fold(0.0_f64, f64::max);
+        let negative = check_inertia.then(|| negative_eigenvalues(&s));
         let lu = s.lu();
         let smallest = lu
             .lu_internal()
@@ -171,10 +198,14 @@ impl SchurComplement {
             .fold(f64::INFINITY, |m, v| m.min(v.abs()));
         if !(scale.is_finite() && smallest > PIVOT_RATIO * scale) {
             self.clear();
-            return false;
+            return Bordering::Singular;
         }
         self.lu = Some(lu);
-        true
+        let joining = self.borders.iter().filter(|b| b.joins).count();
+        match negative {
+            Some(count) if count != joining => Bordering::WrongInertia,
+            _ => Bordering::Ready,
+        }
     }
 
     /// Overwrites `res`, a right-hand side of the current working set's KKT system, with
@@ -215,6 +246,16 @@ impl SchurComplement {
             res[n + border.row] = if border.joins { w } else { z };
         }
     }
+}
+
+/// The number of negative eigenvalues of the symmetric part of `s`.
+fn negative_eigenvalues(s: &DMatrix<f64>) -> usize {
+    let symmetric = (s + s.transpose()) * 0.5;
+    symmetric
+        .symmetric_eigenvalues()
+        .iter()
+        .filter(|&&v| v < 0.0)
+        .count()
 }
 
 /// The Euclidean norm of `v`.

@@ -42,6 +42,14 @@ pub enum Convexification {
     /// same adaptive `delta I` added on failures. No factorisation, but it can perturb `H`
     /// much more than needed.
     Gershgorin,
+    /// `H + delta I` with `delta` decided by the inertia of the active-set QP's own
+    /// `LDL'` factorisation of the working-set KKT matrix `[P A_W'; A_W 0]` (Gould: with
+    /// inertia `(n, |W|, 0)` the Hessian is positive definite on the null space of `A_W`),
+    /// grown by the IPOPT trial sequence of [`Convexification::Inertia`] and refactorised
+    /// while the inertia is wrong; no separate factorisation of `P`. A QP the active-set
+    /// solve cannot finish is convexified as by [`Convexification::Augmented`] before the
+    /// interior-point fallback, which needs a convex `P`.
+    KktInertia,
 }
 
 /// How a step of the QP direction is accepted.
@@ -155,8 +163,8 @@ pub struct SqpSettings {
     /// Step acceptance (`"funnel"`, `"merit"`, `"filter"` or `"trust_region"`). Default
     /// [`Globalization::Funnel`].
     pub globalization: Globalization,
-    /// Convexification of the exact Hessian (`"augmented"`, `"inertia"` or
-    /// `"gershgorin"`). Default [`Convexification::Augmented`].
+    /// Convexification of the exact Hessian (`"augmented"`, `"inertia"`, `"gershgorin"` or
+    /// `"kkt_inertia"`). Default [`Convexification::Augmented`].
     pub convexification: Convexification,
     /// Smallest (and first) relative augmentation weight of
     /// [`Convexification::Augmented`], > 0: the weight of the rows of `A_W`, each
@@ -288,7 +296,8 @@ mod allowed {
     pub const BOOL: &str = "true or false";
     pub const HESSIAN: &str = "\"exact\" or \"bfgs\"";
     pub const GLOBALIZATION: &str = "\"funnel\", \"merit\", \"filter\" or \"trust_region\"";
-    pub const CONVEXIFICATION: &str = "\"augmented\", \"inertia\" or \"gershgorin\"";
+    pub const CONVEXIFICATION: &str =
+        "\"augmented\", \"inertia\", \"gershgorin\" or \"kkt_inertia\"";
     pub const AUGMENTATION_MAX: &str = "a finite number >= augmentation_init";
     pub const UNIT_OPEN: &str = "a number in (0, 1)";
     pub const ARMIJO: &str = "a number in (0, 0.5)";
@@ -493,6 +502,7 @@ impl SqpSettings {
                     "augmented" => Convexification::Augmented,
                     "inertia" => Convexification::Inertia,
                     "gershgorin" => Convexification::Gershgorin,
+                    "kkt_inertia" => Convexification::KktInertia,
                     _ => return Err(invalid(name, &value, allowed::CONVEXIFICATION)),
                 }
             }

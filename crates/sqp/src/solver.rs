@@ -31,7 +31,7 @@ use crate::kkt::{residuals, KktPoint, KktResiduals};
 use crate::layout::Layout;
 use crate::line_search::Backtracking;
 use crate::merit::{linearized_violation, slope, violation, Penalty};
-use crate::qp::{constraint_matrix, QpOutcome, QpSubproblem};
+use crate::qp::{constraint_matrix, convex_as_given, QpOutcome, QpSubproblem};
 use crate::result::{IterationInfo, SolveStats, SqpResult, Status, TimeBreakdown};
 use crate::settings::{Globalization, SqpSettings};
 use crate::warm::{ActiveSet, WarmStart};
@@ -533,7 +533,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         }
         let mut force_elastic = false;
         for attempt in 0..=self.settings.max_retries {
-            if attempt > 0 && !self.hessian.increase(self.qp.p_values_mut()) {
+            if attempt > 0 && !self.increase_hessian() {
                 break;
             }
             match self.direction(force_elastic) {
@@ -694,7 +694,8 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             for (q, &g) in q.iter_mut().zip(&self.grad) {
                 *q = weight * g;
             }
-            if self.qp.solve_elastic(1.0) != QpOutcome::Solved {
+            // The proximal Hessian is positive definite.
+            if self.qp.solve_elastic(1.0, &mut convex_as_given) != QpOutcome::Solved {
                 return None;
             }
             self.d.copy_from_slice(self.qp.step());
@@ -758,10 +759,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         // and Clarabel's iterate after a few dozen iterations shows them already.
         let screen = self.settings.globalization.has_restoration()
             && self.layout.max_violation(&self.g) > self.settings.tol;
-        let outcome = match self
-            .qp
-            .solve_within(screen.then_some(DEGENERACY_SCREEN_ITERATIONS))
-        {
+        let outcome = match self.solve_qp(screen.then_some(DEGENERACY_SCREEN_ITERATIONS)) {
             QpOutcome::Unfinished => {
                 self.load_qp_multipliers();
                 if max_abs(&self.lambda_qp) > RESTORATION_MULTIPLIER_LIMIT {
@@ -950,7 +948,10 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
     /// Solves the elastic QP with penalty `nu`; the reduction of the linearised violation
     /// of its step, `None` if the QP failed.
     fn elastic_reduction(&mut self, nu: f64) -> Option<f64> {
-        if self.qp.solve_elastic(nu) != QpOutcome::Solved {
+        let hessian = &mut self.hessian;
+        let convexify =
+            &mut |a: &[f64], b: &[f64], p: &mut [f64], q: &mut [f64]| hessian.convexify(a, b, p, q);
+        if self.qp.solve_elastic(nu, convexify) != QpOutcome::Solved {
             return None;
         }
         self.jac.mul(&self.jac_vals, self.qp.step(), &mut self.jd);
@@ -1128,6 +1129,22 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         }
     }
 
+    /// After a failed QP or an unusable step: a convexified or more regularised `P` (see
+    /// [`HessianModel::increase`]); false beyond the largest regularisation.
+    fn increase_hessian(&mut self) -> bool {
+        let (a, p) = self.qp.hessian_parts();
+        self.hessian.increase(a, p)
+    }
+
+    /// Solves the loaded QP (see [`QpSubproblem::solve_within`]), whose `P` is convexified
+    /// before an interior-point solve if it is not yet (see [`HessianModel::convexify`]).
+    fn solve_qp(&mut self, clarabel_iterations: Option<usize>) -> QpOutcome {
+        let hessian = &mut self.hessian;
+        let convexify =
+            &mut |a: &[f64], b: &[f64], p: &mut [f64], q: &mut [f64]| hessian.convexify(a, b, p, q);
+        self.qp.solve_within(clarabel_iterations, convexify)
+    }
+
     /// Solves the second-order correction QP into `d_soc` (the trial buffers must hold the
     /// full step's values); false if the QP failed.
     fn solve_correction(&mut self) -> bool {
@@ -1135,7 +1152,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             *c = gt - jd;
         }
         self.load_linearization(true);
-        if self.qp.solve() != QpOutcome::Solved {
+        if self.solve_qp(None) != QpOutcome::Solved {
             return false;
         }
         self.d_soc.copy_from_slice(self.qp.step());
@@ -1221,6 +1238,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                 qp_factorizations: counts.factorizations,
                 qp_back_solves: counts.back_solves,
                 qp_schur_updates: counts.schur_updates,
+                qp_inertia_corrections: counts.inertia_corrections,
                 qp_active_set_time: counts.active_set_time,
                 time: TimeBreakdown {
                     evaluation,

@@ -104,6 +104,21 @@ fn hs71_exact_hessian_inertia_regularization() {
 }
 
 #[test]
+fn hs71_kkt_inertia_reaches_the_augmented_optimum() {
+    let kkt = solve(&[("convexification", "kkt_inertia")]);
+    let augmented = solve(&[]);
+    check(&kkt);
+    assert!((kkt.objective - augmented.objective).abs() <= 1e-9 * Hs71::F_STAR);
+    for (a, b) in kkt.y.iter().zip(&augmented.y) {
+        assert!((a - b).abs() <= 1e-6, "{:?} vs {:?}", kkt.y, augmented.y);
+    }
+    println!(
+        "kkt_inertia: {} iterations ({} inertia corrections), augmented: {}",
+        kkt.stats.iterations, kkt.stats.qp_inertia_corrections, augmented.stats.iterations
+    );
+}
+
+#[test]
 fn hs71_exact_hessian_gershgorin() {
     let r = solve(&[("convexification", "gershgorin")]);
     check(&r);

@@ -80,7 +80,7 @@ fn invalid_values_name_the_option_and_the_allowed_values() {
         (
             "convexification",
             1.into(),
-            "\"augmented\", \"inertia\" or \"gershgorin\"",
+            "\"augmented\", \"inertia\", \"gershgorin\" or \"kkt_inertia\"",
         ),
         ("tol", (-1.0).into(), "a finite number > 0"),
         ("tol", "small".into(), "a finite number > 0"),

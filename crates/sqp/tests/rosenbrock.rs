@@ -122,6 +122,45 @@ fn disk_constrained_inertia_and_bfgs() {
 }
 
 #[test]
+fn disk_constrained_with_kkt_inertia_from_three_starts() {
+    for y0 in [[0.0, 0.0], [-1.2, 1.0], [3.0, -2.0]] {
+        let r = solve(&[("convexification", "kkt_inertia")], Some(R2), y0);
+        check_constrained(&r);
+        println!(
+            "kkt_inertia from {y0:?}: {} iterations, {} inertia corrections",
+            r.stats.iterations, r.stats.qp_inertia_corrections
+        );
+    }
+}
+
+#[test]
+fn kkt_inertia_shifts_the_indefinite_hessian_above_the_valley() {
+    // Above the parabola y = x^2 + 0.005 the Rosenbrock Hessian is indefinite: from (0, 1)
+    // and (0.5, 1) the warm QPs need the inertia control's shift, with and without the disk.
+    let kkt = [("convexification", "kkt_inertia")];
+    for y0 in [[0.0, 1.0], [0.5, 1.0]] {
+        let r = solve(&kkt, None, y0);
+        assert_eq!(r.status, Status::Solved, "{r:?}");
+        assert!(
+            (r.y[0] - 1.0).abs() <= 1e-6 && (r.y[1] - 1.0).abs() <= 1e-6,
+            "{:?}",
+            r.y
+        );
+        assert!(r.stats.qp_inertia_corrections > 0, "from {y0:?}: no shift");
+        let r = solve(&kkt, Some(R2), y0);
+        check_constrained(&r);
+        assert!(
+            r.stats.qp_inertia_corrections > 0,
+            "disk from {y0:?}: no shift"
+        );
+        println!(
+            "kkt_inertia on the disk from {y0:?}: {} iterations, {} inertia corrections",
+            r.stats.iterations, r.stats.qp_inertia_corrections
+        );
+    }
+}
+
+#[test]
 fn disk_constrained_with_the_filter_from_three_starts() {
     // Inside the disk, on the far side outside it, and far outside (theta = 17.5).
     for y0 in [[0.0, 0.0], [-1.2, 1.0], [3.0, -2.0]] {

@@ -74,12 +74,18 @@ def _timed(call: Callable[[], Solution]) -> tuple[Solution, float, float]:
 
 
 def _run(
-    base: Problem, changes: list[Problem], scheme: str, n: int, solver: str
+    base: Problem,
+    changes: list[Problem],
+    scheme: str,
+    n: int,
+    solver: str,
+    options: dict[str, Any] | None = None,
 ) -> dict[str, list[tuple[Solution, float, float]]]:
-    """Every start on every change: (solution, wall time, CPU time)."""
-    first = solve(base, scheme=scheme, nodes=n, solver=solver)
+    """Every start on every change: (solution, wall time, CPU time); `options` go to every
+    solve and replanner."""
+    first = solve(base, scheme=scheme, nodes=n, solver=solver, options=options)
     planners = {
-        start: Replanner(base, scheme, n, solver, horizon="receding", mode=mode)
+        start: Replanner(base, scheme, n, solver, horizon="receding", mode=mode, options=options)
         for start, mode in (("replanner", "converge"), ("rti", "rti"))
         if start in _starts(solver)
     }
@@ -95,7 +101,7 @@ def _run(
             runs[start].append(
                 _timed(
                     lambda p=problem, i=init: solve(
-                        p, scheme=scheme, nodes=n, solver=solver, init=i
+                        p, scheme=scheme, nodes=n, solver=solver, init=i, options=options
                     )
                 )
             )
@@ -133,10 +139,12 @@ def replan_table(
     push_state: str = "dphi_r",
     scenarios: Iterable[str] = SCENARIOS,
     seed: int = 0,
+    sqp_options: dict[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
     """One row per (scenario, task, nodes, solver, start): changes solved, median
     iterations, median / p95 / max wall time, median CPU time, and the median over changes
-    of the wall-time ratio to the cold solve of the same change."""
+    of the wall-time ratio to the cold solve of the same change. `sqp_options` go to the
+    SQP's solves and replanners."""
     rows = []
     for scenario in scenarios:
         for task in tasks:
@@ -150,7 +158,8 @@ def replan_table(
             changes = _changes(base, scenario, moves, distance, push, state, seed)
             for n in nodes:
                 for solver in solvers:
-                    runs = _run(base, changes, scheme, n, solver)
+                    options = sqp_options if solver == "sqp" else None
+                    runs = _run(base, changes, scheme, n, solver, options)
                     cold = [wall for _, wall, _ in runs["cold"]]
                     for start, results in runs.items():
                         walls = [wall for _, wall, _ in results]
@@ -186,10 +195,12 @@ def closed_loop_table(
     push: float = 0.2,
     push_state: str = "dphi_r",
     scheme: str = "hermite_simpson",
+    sqp_options: dict[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
     """One row per solver (and the SQP's RTI mode): a replanning simulation of `task` with
     `push` (rad/s, or the state's unit) added to `push_state` over 0.1 s at 1 s; per-replan
-    wall time (median, p95, max) and iterations, and the final distance to the goal."""
+    wall time (median, p95, max) and iterations, and the final distance to the goal.
+    `sqp_options` go to the SQP's replanners."""
     base = by_name(task)
     names = base.model.state_names
     if push_state not in names:
@@ -204,7 +215,8 @@ def closed_loop_table(
     rows = []
     modes = [(s, "converge") for s in solvers] + ([("sqp", "rti")] if "sqp" in solvers else [])
     for solver, mode in modes:
-        planner = Replanner(base, scheme, nodes, solver, mode=mode)
+        options = sqp_options if solver == "sqp" else None
+        planner = Replanner(base, scheme, nodes, solver, mode=mode, options=options)
         plan = planner.replan(0.0, base.x_init)
         sim = simulate(
             plan, replanner=planner, replan_every=replan_every, disturbance={"state": kick}

@@ -204,7 +204,8 @@ def format_table(rows: list[dict[str, Any]]) -> str:
 
 def format_globalizations(rows_by_name: dict[str, list[dict[str, Any]]]) -> str:
     """Side by side, per case, the SQP's iterations and SQP/IPOPT time ratio under each
-    globalisation of `rows_by_name` (each a `compare` of the same cases), as Markdown;
+    SQP option value of `rows_by_name` (a globalisation or a convexification; each a
+    `compare` of the same cases), as Markdown;
     an unsolved case shows its status, and the last line counts the cases solved."""
     names = list(rows_by_name)
     lines = [

@@ -132,9 +132,7 @@ impl<N: Nlp + ?Sized> Run<'_, N> {
                 } => (prediction, elastic, stalled),
                 Direction::Retry => {
                     retries += 1;
-                    if retries > self.settings.max_retries
-                        || !self.hessian.increase(self.qp.p_values_mut())
-                    {
+                    if retries > self.settings.max_retries || !self.increase_hessian() {
                         return Err(Status::NumericalFailure);
                     }
                     continue;
