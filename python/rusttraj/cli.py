@@ -468,7 +468,8 @@ def build_parser() -> argparse.ArgumentParser:
     replan.add_argument(
         "--convexification",
         choices=["augmented", "inertia", "gershgorin", "kkt_inertia"],
-        help="the SQP's Hessian convexification (default: the SQP's default)",
+        help="the SQP's Hessian convexification for every start (default: rt.solve's for the "
+        "cold and warm solves, the Replanner's for the replanner and rti rows)",
     )
     replan.add_argument(
         "--replan-every",

@@ -56,6 +56,14 @@ class ReplanStep:
     success: bool
 
 
+# The SQP options a Replanner starts from (`options=` overrides them). A replan's first
+# working set is nearly right, so the QP's Newton step on it, convexified only as far as
+# its KKT inertia requires, saves iterations: `bench replan` over ballbot one_obstacle and
+# two_obstacles and the quadrotor at N = 25, 50, 100 was faster in 14 of 15 Replanner rows
+# than with rt.solve's default convexification (docs/replanning.md).
+REPLAN_SQP_OPTIONS: dict[str, Any] = {"convexification": "kkt_inertia"}
+
+
 class Replanner:
     """Re-solves `problem` from the current state at every `replan` call.
 
@@ -66,7 +74,8 @@ class Replanner:
     per replan) is passed to the solver as its own `max_wall_time` option; a replan that
     runs out of time returns the solver's status ("maximum_walltime_exceeded" for IPOPT,
     "time_limit" for the SQP) and its last iterate. `tol`, `max_iter` and `options` are
-    `rt.solve`'s.
+    `rt.solve`'s; an SQP Replanner starts from `REPLAN_SQP_OPTIONS` (the convexification
+    from the QP's KKT inertia), which `options` overrides.
 
     `mode` is "converge" (every replan iterates to `tol`) or "rti" (SQP only: a real-time
     iteration as acados' SQP_RTI; the first replan converges, every later one takes one
@@ -99,6 +108,8 @@ class Replanner:
                 f"mode: 'rti' takes one SQP iteration; needs solver='sqp', got {solver!r}"
             )
         self.max_iter, self.options = checked_settings(solver, tol, max_iter, options)
+        if solver == "sqp":
+            self.options = {**REPLAN_SQP_OPTIONS, **self.options}
         if max_wall_time is not None:
             if not (isinstance(max_wall_time, (int, float)) and max_wall_time > 0):
                 raise ValueError(
