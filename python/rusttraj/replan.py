@@ -56,12 +56,14 @@ class ReplanStep:
     success: bool
 
 
-# The SQP options a Replanner starts from (`options=` overrides them). A replan's first
-# working set is nearly right, so the QP's Newton step on it, convexified only as far as
-# its KKT inertia requires, saves iterations: `bench replan` over ballbot one_obstacle and
-# two_obstacles and the quadrotor at N = 25, 50, 100 was faster in 14 of 15 Replanner rows
-# than with rt.solve's default convexification (docs/replanning.md).
-REPLAN_SQP_OPTIONS: dict[str, Any] = {"convexification": "kkt_inertia"}
+# The SQP options of a replan that starts from the previous multipliers and working set
+# (`options=` overrides them). That working set is nearly right, so the QP's Newton step
+# on it, convexified only as far as its KKT inertia requires, saves iterations: `bench
+# replan` over ballbot one_obstacle and two_obstacles and the quadrotor at N = 25, 50, 100
+# was faster in 14 of 15 Replanner rows than with rt.solve's default convexification.
+# Replans without duals (the first, or after a change of structure) keep rt.solve's
+# defaults, which take fewer iterations there (docs/replanning.md).
+REPLAN_SQP_WARM_OPTIONS: dict[str, Any] = {"convexification": "kkt_inertia"}
 
 
 class Replanner:
@@ -74,8 +76,9 @@ class Replanner:
     per replan) is passed to the solver as its own `max_wall_time` option; a replan that
     runs out of time returns the solver's status ("maximum_walltime_exceeded" for IPOPT,
     "time_limit" for the SQP) and its last iterate. `tol`, `max_iter` and `options` are
-    `rt.solve`'s; an SQP Replanner starts from `REPLAN_SQP_OPTIONS` (the convexification
-    from the QP's KKT inertia), which `options` overrides.
+    `rt.solve`'s; an SQP replan from the previous multipliers and working set also takes
+    `REPLAN_SQP_WARM_OPTIONS` (the convexification from the QP's KKT inertia), which
+    `options` overrides.
 
     `mode` is "converge" (every replan iterates to `tol`) or "rti" (SQP only: a real-time
     iteration as acados' SQP_RTI; the first replan converges, every later one takes one
@@ -108,8 +111,6 @@ class Replanner:
                 f"mode: 'rti' takes one SQP iteration; needs solver='sqp', got {solver!r}"
             )
         self.max_iter, self.options = checked_settings(solver, tol, max_iter, options)
-        if solver == "sqp":
-            self.options = {**REPLAN_SQP_OPTIONS, **self.options}
         if max_wall_time is not None:
             if not (isinstance(max_wall_time, (int, float)) and max_wall_time > 0):
                 raise ValueError(
@@ -135,10 +136,20 @@ class Replanner:
         self._tr: Any = None
         # The grid layout of the rows and variables, for the current structure key.
         self._layouts: dict[Any, tuple[GridLayout, GridLayout]] = {}
-        # The SQP keeps its patterns, factorisations and QP solvers between replans.
-        self._sqp = (
-            reusable_solver(self.tol, self.max_iter, self.options) if solver == "sqp" else None
-        )
+        # The SQP keeps its patterns, factorisations and QP solvers between replans: one
+        # solver for replans with duals, one for those without (see _settings).
+        self._sqp_solvers: dict[bool, Any] = {}
+
+    def _settings(self, duals: Duals | None) -> tuple[dict[str, Any], Any]:
+        """The options and the reusable SQP solver (None for IPOPT) of a replan started
+        with these `duals` (None: primal only)."""
+        if self.solver != "sqp":
+            return self.options, None
+        warm = duals is not None
+        options = {**REPLAN_SQP_WARM_OPTIONS, **self.options} if warm else self.options
+        if warm not in self._sqp_solvers:
+            self._sqp_solvers[warm] = reusable_solver(self.tol, self.max_iter, options)
+        return options, self._sqp_solvers[warm]
 
     def replan(
         self,
@@ -180,6 +191,7 @@ class Replanner:
             duals, note = self._duals(prev, tr, ts if elapsed > 0 else None)
             init_name = "replan"
         rti = self.mode == "rti" and prev is not None
+        options, sqp = self._settings(duals)
         sol = solve_transcribed(
             problem,
             tr,
@@ -191,8 +203,8 @@ class Replanner:
             note,
             self.tol,
             1 if rti else self.max_iter,
-            self.options,
-            self._sqp,
+            options,
+            sqp,
         )
         if rti and sol.status == "iteration_limit" and np.all(np.isfinite(sol.y)):
             sol.status, sol.success = RTI_STEP, True
