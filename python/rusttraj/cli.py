@@ -59,6 +59,11 @@ def _stabilise_and_plot(sol: object, out_dir: str) -> None:
     print(f"  figures       {out}/" + ", ".join(figures))
 
 
+# The SQP's globalisations and Hessian convexifications, as its `globalization` and
+# `convexification` options name them (the benchmarks compare them).
+GLOBALIZATIONS = ["funnel", "merit", "filter", "trust_region"]
+CONVEXIFICATIONS = ["augmented", "inertia", "gershgorin", "kkt_inertia"]
+
 # What `rusttraj solve --verbose` sets per solver.
 VERBOSE_OPTIONS: dict[str, dict[str, object]] = {
     "ipopt": {"print_level": 5},
@@ -429,14 +434,14 @@ def build_parser() -> argparse.ArgumentParser:
     sqp.add_argument(
         "--globalization",
         nargs="+",
-        choices=["funnel", "merit", "filter", "trust_region"],
+        choices=GLOBALIZATIONS,
         help="run the cases once per SQP globalisation given and compare them (default: "
         "the SQP's default only)",
     )
     sqp.add_argument(
         "--convexification",
         nargs="+",
-        choices=["augmented", "inertia", "gershgorin", "kkt_inertia"],
+        choices=CONVEXIFICATIONS,
         help="run the cases once per Hessian convexification given and compare them "
         "(after the --globalization runs, if any)",
     )
@@ -467,7 +472,7 @@ def build_parser() -> argparse.ArgumentParser:
     replan.add_argument("--push-state", default="dphi_r", help="state the push is added to")
     replan.add_argument(
         "--convexification",
-        choices=["augmented", "inertia", "gershgorin", "kkt_inertia"],
+        choices=CONVEXIFICATIONS,
         help="the SQP's Hessian convexification for every start (default: rt.solve's for the "
         "cold and warm solves, the Replanner's for the replanner and rti rows)",
     )

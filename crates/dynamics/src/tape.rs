@@ -167,6 +167,25 @@ pub struct Strided<'a> {
     pub stride: usize,
 }
 
+impl<'a> Strided<'a> {
+    /// The `x` and `u` parts of the points of `zs`, rows `z = (x, u)` of `nz` values of
+    /// which the first `nx` are `x`.
+    pub fn state_and_input(zs: &'a [f64], nx: usize, nz: usize) -> [Strided<'a>; 2] {
+        [
+            Strided {
+                data: zs,
+                offset: 0,
+                stride: nz,
+            },
+            Strided {
+                data: zs,
+                offset: nx,
+                stride: nz,
+            },
+        ]
+    }
+}
+
 fn truth(v: bool) -> f64 {
     if v {
         1.0

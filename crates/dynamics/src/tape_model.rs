@@ -143,18 +143,10 @@ impl TapeModel {
 
     /// The arguments `(x, u, p)` of every point of `zs` (rows `z = (x, u)`).
     fn point_args<'a>(&'a self, zs: &'a [f64]) -> [Strided<'a>; 3] {
-        let (nx, nz) = (self.nx(), self.nz());
+        let [x, u] = Strided::state_and_input(zs, self.nx(), self.nz());
         [
-            Strided {
-                data: zs,
-                offset: 0,
-                stride: nz,
-            },
-            Strided {
-                data: zs,
-                offset: nx,
-                stride: nz,
-            },
+            x,
+            u,
             Strided {
                 data: &self.values,
                 offset: 0,

@@ -543,12 +543,13 @@ impl HessianTape {
         let count = zs.len() / nz;
         let hess = &mut hess[..count * nz * nz];
         hess.iter_mut().for_each(|v| *v = 0.0);
-        let arg = |data, offset, stride| Strided {
-            data,
-            offset,
-            stride,
+        let [x, u] = Strided::state_and_input(zs, nx, nz);
+        let lam = Strided {
+            data: lams,
+            offset: 0,
+            stride: nx,
         };
-        let args = [arg(zs, 0, nz), arg(zs, nx, nz), arg(lams, 0, nx)];
+        let args = [x, u, lam];
         self.tape.eval_many(count, &args, &mut [hess]);
     }
 
@@ -581,18 +582,7 @@ impl JacobianTape {
         let count = zs.len() / nz;
         let jac = &mut jac[..count * nx * nz];
         jac.iter_mut().for_each(|v| *v = 0.0);
-        let args = [
-            Strided {
-                data: zs,
-                offset: 0,
-                stride: nz,
-            },
-            Strided {
-                data: zs,
-                offset: nx,
-                stride: nz,
-            },
-        ];
+        let args = Strided::state_and_input(zs, nx, nz);
         self.tape
             .eval_many(count, &args, &mut [&mut out[..count * nx], jac]);
     }

@@ -334,23 +334,8 @@ impl QpSubproblem {
         convexify: &mut Convexify<'_>,
     ) -> QpOutcome {
         let start = Instant::now();
-        let prediction = self.active_set.as_ref().and_then(ActiveSetQp::prediction);
-        let first = first_attempt_changes(prediction.is_some());
-        if self.solve_plain_warm(first) {
-            return self.finish(start, 0, QpOutcome::Solved);
-        }
-        match self.convexify_for_clarabel(convexify) {
-            None => return self.finish(start, 0, QpOutcome::Failed),
-            Some(true) => {
-                if let (Some(active_set), Some(prediction)) = (self.active_set.as_mut(), prediction)
-                {
-                    active_set.restore(prediction);
-                    if self.solve_plain_warm(usize::MAX) {
-                        return self.finish(start, 0, QpOutcome::Solved);
-                    }
-                }
-            }
-            Some(false) => {}
+        if let Some(outcome) = self.solve_warm_first(start, convexify, Self::solve_plain_warm) {
+            return outcome;
         }
         let Some(cap) = clarabel_iterations else {
             return self.solve_clarabel(start);
@@ -375,6 +360,38 @@ impl QpSubproblem {
             }
             _ => self.finish_clarabel(start, iters, outcome),
         }
+    }
+
+    /// The active-set attempts before Clarabel, `warm(self, corrections)` being one of
+    /// them: on the predicted active set with few corrections (the convexification may not
+    /// have run yet), then, if making the QP convex for Clarabel changed `P`, on the same
+    /// prediction with every correction needed. `Some` ends the solve (solved, or failed
+    /// because the QP could not be made convex); `None` leaves it to Clarabel.
+    fn solve_warm_first(
+        &mut self,
+        start: Instant,
+        convexify: &mut Convexify<'_>,
+        mut warm: impl FnMut(&mut Self, usize) -> bool,
+    ) -> Option<QpOutcome> {
+        let prediction = self.active_set.as_ref().and_then(ActiveSetQp::prediction);
+        let first = first_attempt_changes(prediction.is_some());
+        if warm(self, first) {
+            return Some(self.finish(start, 0, QpOutcome::Solved));
+        }
+        match self.convexify_for_clarabel(convexify) {
+            None => return Some(self.finish(start, 0, QpOutcome::Failed)),
+            Some(true) => {
+                if let (Some(active_set), Some(prediction)) = (self.active_set.as_mut(), prediction)
+                {
+                    active_set.restore(prediction);
+                    if warm(self, usize::MAX) {
+                        return Some(self.finish(start, 0, QpOutcome::Solved));
+                    }
+                }
+            }
+            Some(false) => {}
+        }
+        None
     }
 
     /// Finishes an [`QpOutcome::Unfinished`] solve with Clarabel alone, from its start
@@ -414,23 +431,9 @@ impl QpSubproblem {
     /// QP's active set. `convexify` as for [`QpSubproblem::solve_within`].
     pub(crate) fn solve_elastic(&mut self, nu: f64, convexify: &mut Convexify<'_>) -> QpOutcome {
         let start = Instant::now();
-        let prediction = self.active_set.as_ref().and_then(ActiveSetQp::prediction);
-        let first = first_attempt_changes(prediction.is_some());
-        if self.solve_elastic_warm(nu, first) {
-            return self.finish(start, 0, QpOutcome::Solved);
-        }
-        match self.convexify_for_clarabel(convexify) {
-            None => return self.finish(start, 0, QpOutcome::Failed),
-            Some(true) => {
-                if let (Some(active_set), Some(prediction)) = (self.active_set.as_mut(), prediction)
-                {
-                    active_set.restore(prediction);
-                    if self.solve_elastic_warm(nu, usize::MAX) {
-                        return self.finish(start, 0, QpOutcome::Solved);
-                    }
-                }
-            }
-            Some(false) => {}
+        let warm = |qp: &mut Self, changes| qp.solve_elastic_warm(nu, changes);
+        if let Some(outcome) = self.solve_warm_first(start, convexify, warm) {
+            return outcome;
         }
         let (n, n_rows) = (self.n, self.n_rows);
         if self.elastic.is_none() {
