@@ -394,3 +394,38 @@ def test_bench_sqp_compares_globalizations_side_by_side():
         r = rows[g][0]
         assert f"{r['sqp_iterations']} / {r['ratio']:.2f}" in table
     assert table.endswith("| IPOPT's minimum reached | | | | 1/1 | 1/1 |")
+
+
+# Cylinder centres within 8 cm of the start-goal diagonal, which the linear guess follows
+# through the unmoved cylinder's axis (x = y = 2.5); the last two are moves of
+# `rusttraj bench replan`'s obstacle scenario (seed 0). With the former initial funnel
+# width (15 times the first violation) these solves ended at a local minimum (J 80.3),
+# at the iteration limit (J 138 at a feasible point, regularisation 1e5) and with a false
+# infeasibility verdict.
+CYLINDERS_NEAR_THE_LINEAR_GUESS = [
+    (2.4674, 2.4621),
+    (2.467399186820782, 2.4620897509892945),
+    (2.5821225529473413, 2.4264102624641084),
+]
+
+
+@pytest.mark.parametrize("cx, cy", CYLINDERS_NEAR_THE_LINEAR_GUESS)
+def test_sqp_solves_the_quadrotor_with_a_moved_cylinder_from_the_linear_guess(cx, cy):
+    """The linear guess crosses the cylinder near its axis, where the keep-out row's
+    linearisation is nearly degenerate and the first QPs are infeasible. A wide initial
+    funnel let h-type steps raise the violation 60-fold, far from the guess; the funnel of
+    1.5 times the first violation keeps them near it, and the SQP reaches IPOPT's minimum
+    on the same side of the cylinder."""
+    prob = rt.tasks.quadrotor().replace(obstacles=[(cx, cy, 1.0)])
+    kw = dict(scheme="hermite_simpson", nodes=25, init="linear")
+    sqp = rt.solve(prob, solver="sqp", options={"max_wall_time": 30.0}, **kw)
+    ipopt = rt.solve(prob, solver="ipopt", **kw)
+    assert sqp.success, sqp.status
+    assert ipopt.success, ipopt.status
+    assert sqp.objective == pytest.approx(ipopt.objective, rel=1e-5)
+    assert np.sign(np.mean(sqp.x[:, 0] - sqp.x[:, 1])) == np.sign(
+        np.mean(ipopt.x[:, 0] - ipopt.x[:, 1])
+    )
+    assert sqp.stats["primal_infeasibility"] <= 1e-6
+    assert sqp.stats["dual_infeasibility"] <= 1e-6
+    assert kkt_residual(sqp) <= 1e-5

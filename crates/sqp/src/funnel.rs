@@ -17,8 +17,17 @@
 //! feasible cannot trade objective for tiny reductions of the violation; the funnel's
 //! shrinking forces the violation to zero.
 
-/// Initial funnel width: `max(INIT_MIN, INIT_FACTOR * theta_0)`.
-const INIT_FACTOR: f64 = 15.0;
+/// Initial funnel width: `max(INIT_MIN, INIT_FACTOR * theta_0)` (Uno's funnel default;
+/// acados uses 15). Measured on the quadrotor from the linear guess with the cylinder
+/// moved by 5 cm steps near that guess's straight line (10 moves, N = 25 and 50,
+/// Hermite-Simpson): with 15, h-type steps may raise the violation to 0.9 of the wide
+/// initial funnel (9.8 to 580 in one step), and 5 of 20 solves failed (iteration limit,
+/// time limit or a false infeasibility verdict) while 6 more ended at local minima 40-90 %
+/// above IPOPT's; with 3, all solved but one at such a minimum; with 1.5, all 20 reached
+/// IPOPT's minima. The ballbot and quadrotor rows of `rusttraj bench sqp` kept their
+/// minima and iteration counts within 4 (two_obstacles from the linear guess: 3-4 more
+/// iterations but fewer restoration phases and Clarabel solves).
+const INIT_FACTOR: f64 = 1.5;
 /// See [`INIT_FACTOR`].
 const INIT_MIN: f64 = 1.0;
 /// Sufficient-reduction factor of an h-type step relative to the funnel width.
@@ -174,7 +183,7 @@ mod tests {
 
     #[test]
     fn trial_points_outside_the_funnel_are_rejected() {
-        let funnel = Funnel::new(1.0, 1e-4);
+        let funnel = Funnel::new(10.0, 1e-4);
         assert_eq!(funnel.width(), 15.0);
         let p = prediction(1.0, 1.0, 1.0);
         assert_eq!(funnel.test(&p, 1.0, 0.0, 15.1), None);
@@ -193,7 +202,7 @@ mod tests {
 
     #[test]
     fn violation_steps_shrink_the_funnel() {
-        let mut funnel = Funnel::new(2.0, 1e-4);
+        let mut funnel = Funnel::new(20.0, 1e-4);
         // The objective would increase: no switching, an h-type step.
         let p = prediction(-1.0, 2.0, 2.0);
         assert_eq!(funnel.test(&p, 1.0, 20.0, 27.5), None, "above BETA * tau");
@@ -204,7 +213,7 @@ mod tests {
 
     #[test]
     fn the_penalty_makes_a_violation_reducing_step_a_merit_descent_direction() {
-        let mut funnel = Funnel::new(1.0, 1e-4);
+        let mut funnel = Funnel::new(10.0, 1e-4);
         let p = prediction(-100.0, 1.0, 1.0);
         assert!(funnel.merit_slope(&p) > 0.0);
         funnel.update_sigma(&p);
@@ -214,7 +223,7 @@ mod tests {
 
     #[test]
     fn penalty_mode_lasts_until_the_funnel_shrinks_sufficiently() {
-        let mut funnel = Funnel::new(1.0, 1e-4);
+        let mut funnel = Funnel::new(10.0, 1e-4);
         let p = prediction(-1e-3, 1.0, 1.0);
         // Above BETA * width but the merit decreases: a penalty step, penalty mode on.
         let kind = funnel.test(&p, 1.0, 10.0, 13.9);
