@@ -118,6 +118,29 @@ def test_check_returns_options_in_ipopts_types():
     assert type(typed["max_cpu_time"]) is float and type(typed["max_soc"]) is int
 
 
+def test_a_repeated_option_set_is_not_checked_again(monkeypatch):
+    from rusttraj import ipopt
+
+    path = library_path(default_library())
+    options = {"max_cpu_time": 20, "max_soc": 4.0, "mu_init": 1e-3, "sb": "yes"}
+    first = ipopt.checked_options(options, path)
+    checks, check = [], _core.check_ipopt_options
+    monkeypatch.setattr(_core, "check_ipopt_options", lambda *a: checks.append(a) or check(*a))
+    again = ipopt.checked_options(dict(options), path)
+    assert again == first and checks == []
+    again["sb"] = "no"  # the caller's copy: the kept set is not changed through it
+    assert ipopt.checked_options(options, path)["sb"] == "yes"
+    # The same values in the other number type: another set, whose new settings IPOPT
+    # checks (and types) once.
+    other = ipopt.checked_options({**options, "max_cpu_time": 20.0, "max_soc": 4}, path)
+    assert other == first and [c[1] for c in checks] == [{"max_cpu_time": 20.0, "max_soc": 4}]
+    assert type(other["max_cpu_time"]) is float and type(other["max_soc"]) is int
+    with pytest.raises(ValueError, match=r"options\['mu_init'\]: IPOPT rejected -1.0"):
+        ipopt.checked_options({**options, "mu_init": -1.0}, path)
+    with pytest.raises(ValueError, match=r"options\['mu_init'\]: IPOPT rejected -1.0"):
+        ipopt.checked_options({**options, "mu_init": -1.0}, path)
+
+
 def test_starting_multipliers_are_checked():
     tr = rt.tasks.ballbot("goto").transcribe("hermite_simpson", 20)
     y0 = tr.initial_guess("linear").tolist()

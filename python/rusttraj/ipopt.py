@@ -44,10 +44,17 @@ def warm_start_options(tol: float) -> dict[str, Any]:
     barrier parameter near the one a solve to `tol` ends with (`tol / 100`; a near-optimal
     point needs little centring) and small pushes of the point, the slacks and the bound
     multipliers away from their bounds (1e-5, where the defaults, 1e-3, would move an
-    active obstacle or input constraint well off its optimum). MUMPS skips its permuting
-    scaling (MC64), whose symbolic analysis is the largest fixed cost of a solve (3 of the
-    7 ms IPOPT spends on a ballbot solve at N = 25 started at its optimum). A cold solve
-    gains nothing from leaving it out (4-6 % slower, docs/replanning.md) and keeps it."""
+    active obstacle or input constraint well off its optimum).
+
+    The rest make each iteration cheaper without changing the iterates' path on the
+    replanning grid (docs/replanning.md): MUMPS skips its permuting scaling (MC64), whose
+    symbolic analysis is the largest fixed cost of a solve (3 of the 7 ms IPOPT spends on
+    a ballbot solve at N = 25 started at its optimum), and its scaling of the matrix
+    (`mumps_scaling` 0: about 7 % of a warm solve's instructions, in its factorisations);
+    IPOPT trusts the linear solves instead of checking their residuals
+    (`fast_step_computation`, about 8 %). A cold solve keeps IPOPT's defaults: it gains
+    nothing from leaving MC64 out (4-6 % slower), and the other two were measured on warm
+    starts only, whose KKT matrices are those of a near-optimal point."""
     push = 1e-5
     return {
         "warm_start_init_point": "yes",
@@ -58,6 +65,8 @@ def warm_start_options(tol: float) -> dict[str, Any]:
         "warm_start_slack_bound_frac": push,
         "warm_start_mult_bound_push": push,
         "mumps_permuting_scaling": 0,
+        "mumps_scaling": 0,
+        "fast_step_computation": "yes",
     }
 
 
@@ -126,6 +135,10 @@ def _plain(key: Any, value: Any) -> int | float | str:
 # (library path, option, Python type, value) -> the value in the type IPOPT accepted, for
 # every option setting a library has accepted in this process.
 _ACCEPTED: dict[tuple[str, str, type, Any], Any] = {}
+# (library path, ((option, Python type, value), ...)) -> the checked option set, for the
+# latest MAX_ACCEPTED_SETS sets.
+_ACCEPTED_SETS: dict[tuple[str, tuple[tuple[str, type, Any], ...]], dict[str, Any]] = {}
+MAX_ACCEPTED_SETS = 64
 
 
 def _rejection(key: str, output: str) -> str:
@@ -142,9 +155,14 @@ def _rejection(key: str, output: str) -> str:
 def checked_options(options: dict[str, Any], library: str) -> dict[str, Any]:
     """`options` checked by the libipopt at path `library` (names, types, ranges) without
     solving, every number in the type IPOPT declares for its option. Each setting is
-    checked once per process. ValueError naming the first option IPOPT rejects, with
-    IPOPT's reason."""
+    checked once per process, and a whole option set is looked up at once when it was
+    seen before (a warm re-solve repeats its set). ValueError naming the first option IPOPT
+    rejects, with IPOPT's reason."""
     plain = {key: _plain(key, value) for key, value in options.items()}
+    set_key = (library, tuple((key, type(value), value) for key, value in plain.items()))
+    seen_set = _ACCEPTED_SETS.get(set_key)
+    if seen_set is not None:
+        return dict(seen_set)
     out: dict[str, Any] = {}
     unseen: dict[str, Any] = {}
     for key, value in plain.items():
@@ -168,7 +186,11 @@ def checked_options(options: dict[str, Any], library: str) -> dict[str, Any]:
         for key, value in typed.items():
             _ACCEPTED[(library, key, type(unseen[key]), unseen[key])] = value
             out[key] = value
-    return {key: out[key] for key in plain}
+    checked = {key: out[key] for key in plain}
+    if len(_ACCEPTED_SETS) >= MAX_ACCEPTED_SETS:
+        _ACCEPTED_SETS.pop(next(iter(_ACCEPTED_SETS)))  # the oldest
+    _ACCEPTED_SETS[set_key] = checked
+    return dict(checked)
 
 
 def check_options(options: dict[str, Any]) -> dict[str, Any]:

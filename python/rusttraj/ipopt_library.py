@@ -57,7 +57,9 @@ def _installed(library: str) -> str:
     )
 
 
+@functools.cache
 def default_library() -> str:
     """CasADi's build where CasADi is installed (its linear algebra is the faster one),
-    else cyipopt-wheels' (a dependency of rusttraj)."""
+    else cyipopt-wheels' (a dependency of rusttraj). Looked up once per process: the
+    look-up searches the import path, a fixed cost a warm re-solve would pay every time."""
     return "casadi" if _package_dir("casadi") else "cyipopt"

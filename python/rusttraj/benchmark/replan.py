@@ -142,8 +142,9 @@ def replan_table(
     sqp_options: dict[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
     """One row per (scenario, task, nodes, solver, start): changes solved, median
-    iterations, median / p95 / max wall time, median CPU time, and the median over changes
-    of the wall-time ratio to the cold solve of the same change. `sqp_options` go to the
+    iterations, median / p95 / max wall time, median CPU time, and the medians over changes
+    of the wall-time and the CPU-time ratio to the cold solve of the same change (on a
+    loaded machine the CPU ratio is the steadier one). `sqp_options` go to the
     SQP's solves and replanners."""
     rows = []
     for scenario in scenarios:
@@ -161,8 +162,10 @@ def replan_table(
                     options = sqp_options if solver == "sqp" else None
                     runs = _run(base, changes, scheme, n, solver, options)
                     cold = [wall for _, wall, _ in runs["cold"]]
+                    cold_cpu = [cpu for _, _, cpu in runs["cold"]]
                     for start, results in runs.items():
                         walls = [wall for _, wall, _ in results]
+                        cpus = [cpu for _, _, cpu in results]
                         rows.append(
                             {
                                 "scenario": scenario,
@@ -178,9 +181,12 @@ def replan_table(
                                 "median_ms": 1e3 * statistics.median(walls),
                                 "p95_ms": 1e3 * float(np.percentile(walls, 95)),
                                 "max_ms": 1e3 * max(walls),
-                                "cpu_ms": 1e3 * statistics.median(c for _, _, c in results),
+                                "cpu_ms": 1e3 * statistics.median(cpus),
                                 "ratio": statistics.median(
                                     w / c for w, c in zip(walls, cold, strict=True)
+                                ),
+                                "cpu_ratio": statistics.median(
+                                    c / c0 for c, c0 in zip(cpus, cold_cpu, strict=True)
                                 ),
                             }
                         )
@@ -245,13 +251,14 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     """The re-solve rows as a Markdown table."""
     head = (
         "| scenario | task | N | solver | start | solved | iter (median) | median ms | p95 ms "
-        "| max ms | CPU median ms | time / cold (median) |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "| max ms | CPU median ms | time / cold (median) | CPU / cold (median) |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     )
     lines = [
         f"| {r['scenario']} | {r['task']} | {r['nodes']} | {r['solver']} | {r['start']} | "
         f"{r['solved']}/{r['moves']} | {r['iterations']:g} | {r['median_ms']:.1f} | "
-        f"{r['p95_ms']:.1f} | {r['max_ms']:.1f} | {r['cpu_ms']:.1f} | {r['ratio']:.2f} |"
+        f"{r['p95_ms']:.1f} | {r['max_ms']:.1f} | {r['cpu_ms']:.1f} | {r['ratio']:.2f} | "
+        f"{r['cpu_ratio']:.2f} |"
         for r in rows
     ]
     return "\n".join([head, *lines])
