@@ -38,10 +38,10 @@ def ctrl_c_inside() -> Iterator[Callable[[str], None]]:
     def arm(name: str) -> None:
         original = getattr(rt._core, name)
 
-        def call_then_interrupt(*args: object) -> object:
+        def call_then_interrupt(*args: object, **kwargs: object) -> object:
             timers.append(threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT)))
             timers[-1].start()
-            return original(*args)
+            return original(*args, **kwargs)
 
         patch.setattr(rt._core, name, call_then_interrupt)
 

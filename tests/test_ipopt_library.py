@@ -141,6 +141,37 @@ def test_a_repeated_option_set_is_not_checked_again(monkeypatch):
         ipopt.checked_options({**options, "mu_init": -1.0}, path)
 
 
+def test_a_kept_problem_runs_only_the_same_bounds_and_options_again(tmp_path):
+    from rusttraj.ipopt import checked_options, default_settings
+
+    problem = rt.tasks.ballbot("one_obstacle")
+    path = library_path(default_library())
+    settings = checked_options(default_settings(1e-6, 3000), path)
+    pushed = problem.x_init.copy()
+    pushed[1] += 0.2
+    cx, cy, rho = problem.obstacles[0]
+    cases = [
+        (problem, settings),
+        (problem.replace(obstacles=[(cx + 0.05, cy, rho)]), settings),  # same bounds
+        (problem.replace(x_init=pushed), settings),  # other bounds: a new problem
+        (problem.replace(x_init=pushed), {**settings, "mu_init": 0.01}),  # other options
+        (problem.replace(x_init=pushed), {**settings, "mu_init": 0.01}),
+        (problem, {**settings, "output_file": str(tmp_path / "ipopt.out")}),  # never kept
+        (problem, {**settings, "output_file": str(tmp_path / "ipopt.out")}),
+    ]
+    kept = _core.KeptIpoptProblem()
+    reuses = []
+    for p, options in cases:
+        tr = p.transcribe("hermite_simpson", 20)
+        y0 = tr.initial_guess("linear").tolist()
+        again = _core.solve_ipopt(tr, path, y0, options, kept=kept)
+        fresh = _core.solve_ipopt(p.transcribe("hermite_simpson", 20), path, y0, options)
+        assert again.success and again.iterations == fresh.iterations
+        np.testing.assert_array_equal(again.y, fresh.y)
+        reuses.append(kept.reuses)
+    assert reuses == [0, 1, 1, 1, 2, 2, 2]
+
+
 def test_starting_multipliers_are_checked():
     tr = rt.tasks.ballbot("goto").transcribe("hermite_simpson", 20)
     y0 = tr.initial_guess("linear").tolist()

@@ -212,6 +212,36 @@ def test_replanner_receding_keeps_the_task_duration_bounds():
     np.testing.assert_allclose(ahead.x[1:], sol.interpolate(0.1 + ahead.t[1:])[0], atol=1e-12)
 
 
+def test_ipopt_replans_that_only_move_obstacles_keep_ipopts_problem():
+    problem = rt.tasks.ballbot("one_obstacle")
+    cx, cy, rho = problem.obstacles[0]
+    moves = [[(cx + 0.05 * k, cy, rho)] for k in (1, 2, 3)]
+
+    def replans(keep):
+        planner = rt.Replanner(problem, nodes=NODES, solver="ipopt", horizon="receding")
+        if not keep:
+            planner._ipopt_kept = None
+        planner.replan(0.0, problem.x_init)
+        plans = [planner.replan(1e-9 * k, problem.x_init, obs) for k, obs in enumerate(moves, 1)]
+        # A push changes the initial state's bounds: IPOPT's problem is made anew.
+        x_now = problem.x_init.copy()
+        x_now[problem.model.state_names.index("dphi_r")] += 0.2
+        plans.append(planner.replan(1.0, x_now))
+        return planner, plans
+
+    kept, with_kept = replans(keep=True)
+    _, fresh = replans(keep=False)
+    # The first replan is cold (other options), the second makes the warm problem, the
+    # next two reuse it, the push needs a new one.
+    assert kept._ipopt_kept.reuses == 2
+    for a, b in zip(with_kept, fresh, strict=True):
+        assert a.success and a.warm_start == "primal_dual" and kkt_residual(a) < 1e-5
+        # The same IPOPT run on a reused problem: the same iterates, bit for bit.
+        assert a.iterations == b.iterations
+        np.testing.assert_array_equal(a.y, b.y)
+        np.testing.assert_array_equal(a.multipliers, b.multipliers)
+
+
 def test_replanner_rejects_bad_arguments():
     problem = rt.tasks.ballbot("one_obstacle")
     with pytest.raises(ValueError, match="horizon"):

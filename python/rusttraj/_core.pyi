@@ -291,4 +291,10 @@ def solve_ipopt(
     lambda_: list[float] | None = None,
     z_lo: list[float] | None = None,
     z_hi: list[float] | None = None,
+    kept: KeptIpoptProblem | None = None,
 ) -> IpoptResult: ...
+
+class KeptIpoptProblem:
+    def __init__(self) -> None: ...
+    @property
+    def reuses(self) -> int: ...

@@ -208,21 +208,25 @@ def solve_ipopt(
     max_iter: int,
     options: dict[str, Any],
     duals: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    kept: _core.KeptIpoptProblem | None = None,
 ) -> SolverResult:
     """Runs IPOPT from `y0` through the C interface of the libipopt named by
     `options["ipopt_library"]` ("casadi", "cyipopt" or a path; default `default_library()`),
     with `run_settings`; the other options are IPOPT's, numbers converted to the option's
     type. `duals = (lagrange, zl, zu)` (the constraint multipliers and the lower and upper
     bound multipliers of an earlier solve of the same NLP structure) make it a primal-dual
-    warm start with `warm_start_options` (which `options` may override). Returns a
-    `SolverResult`; never raises for a solver failure (Ctrl-C gives status "interrupted").
-    Raises ValueError for an option IPOPT rejects."""
+    warm start with `warm_start_options` (which `options` may override). `kept` (a
+    `_core.KeptIpoptProblem`) keeps IPOPT's problem for the next solve with the same bounds
+    and options, which then skips IPOPT's set-up of a new one. Returns a `SolverResult`;
+    never raises for a solver failure (Ctrl-C gives status "interrupted"). Raises
+    ValueError for an option IPOPT rejects."""
     options = dict(options)
     path = library_path(str(options.pop("ipopt_library", default_library())))
     settings = checked_options(run_settings(tol, max_iter, options, warm=duals is not None), path)
     start = [] if duals is None else [np.asarray(d, dtype=np.float64).tolist() for d in duals]
     t0 = time.perf_counter()
-    r = _core.solve_ipopt(tr, path, np.asarray(y0, dtype=np.float64).tolist(), settings, *start)
+    y0 = np.asarray(y0, dtype=np.float64).tolist()
+    r = _core.solve_ipopt(tr, path, y0, settings, *start, kept=kept)
     wall = time.perf_counter() - t0
     if r.status_code == INVALID_OPTION:
         raise ValueError(

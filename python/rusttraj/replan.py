@@ -12,7 +12,8 @@ interpolant sampled over the new horizon, dT included, with node 0 at `x_now`, a
 the previous multipliers (and the SQP's working set), moved to the new nodes in the same
 way (`dual_shift`), when the constraint rows keep their layout (the nodes and the number
 of obstacles stay the same). The SQP solver lives as
-long as the Replanner and keeps its patterns and symbolic factorisations.
+long as the Replanner and keeps its patterns and symbolic factorisations; IPOPT keeps its
+problem while the bounds and options stay the same (replans that only move obstacles).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _core
 from ._validate import as_float_array, choice, finite, vector
 from .dual_shift import GridLayout, grid_layout, shift_duals
 from .problem import Problem, _check_within
@@ -139,6 +141,8 @@ class Replanner:
         # The SQP keeps its patterns, factorisations and QP solvers between replans: one
         # solver for replans with duals, one for those without (see _settings).
         self._sqp_solvers: dict[bool, Any] = {}
+        # IPOPT keeps its problem while the bounds and options stay (obstacle updates).
+        self._ipopt_kept = _core.KeptIpoptProblem() if solver == "ipopt" else None
 
     def _settings(self, duals: Duals | None) -> tuple[dict[str, Any], Any]:
         """The options and the reusable SQP solver (None for IPOPT) of a replan started
@@ -205,6 +209,7 @@ class Replanner:
             1 if rti else self.max_iter,
             options,
             sqp,
+            self._ipopt_kept,
         )
         if rti and sol.status == "iteration_limit" and np.all(np.isfinite(sol.y)):
             sol.status, sol.success = RTI_STEP, True

@@ -103,10 +103,12 @@ def solve_transcribed(
     max_iter: int,
     options: dict[str, Any],
     sqp_solver: Any = None,
+    ipopt_kept: Any = None,
 ) -> Solution:
     """Solves the transcription `tr` of `problem` from `y0` (and the multipliers `duals`;
     the SQP also takes their working set). `sqp_solver` is an SQP solver to reuse (see
-    `sqp.reusable_solver`). `init_name` is "zero" or "linear" for a generated guess, else it names the
+    `sqp.reusable_solver`), `ipopt_kept` an IPOPT problem kept between solves (see
+    `ipopt.solve_ipopt`). `init_name` is "zero" or "linear" for a generated guess, else it names the
     warm start ("incremental", "replan"); the Solution records it and the warm-start `note`.
     Arguments as checked by `checked_settings`."""
     if not np.all(np.isfinite(y0)):
@@ -115,7 +117,7 @@ def solve_transcribed(
     if solver == "ipopt":
         from .ipopt import solve_ipopt
 
-        result = solve_ipopt(tr, y0, float(tol), int(max_iter), options, ipopt_duals)
+        result = solve_ipopt(tr, y0, float(tol), int(max_iter), options, ipopt_duals, ipopt_kept)
     else:
         from .sqp import solve_sqp
 

@@ -7,10 +7,10 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
 use pyo3::IntoPyObjectExt;
-use rusttraj_ipopt::{IpoptLibrary, OptionValue, StartMultipliers};
+use rusttraj_ipopt::{IpoptLibrary, KeptProblem, OptionValue, StartMultipliers};
 use rusttraj_transcription::Nlp;
 use std::collections::HashMap;
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock, TryLockError};
 
 /// Libraries stay loaded once opened: unloading and reloading a libipopt (and its MUMPS)
 /// per solve would cost more than many solves.
@@ -90,14 +90,46 @@ pub fn check_ipopt_options<'py>(
     Ok(out)
 }
 
+/// An IPOPT problem kept between solves (`solve_ipopt(..., kept=...)`): a solve with the
+/// same bounds, sizes and options as the one before runs on that solve's IPOPT problem
+/// again instead of creating one (IPOPT copies the bounds and keeps the options in it).
+#[pyclass(name = "KeptIpoptProblem", module = "rusttraj._core")]
+#[derive(Default)]
+pub struct PyKeptIpoptProblem {
+    // Held by one solve at a time (an IPOPT problem is not to be shared between threads).
+    inner: Mutex<KeptProblem>,
+}
+
+#[pymethods]
+impl PyKeptIpoptProblem {
+    #[new]
+    fn new() -> Self {
+        Self::default()
+    }
+
+    /// How many solves ran on a kept problem instead of a new one.
+    #[getter]
+    fn reuses(&self) -> usize {
+        self.kept().reuses()
+    }
+}
+
+impl PyKeptIpoptProblem {
+    fn kept(&self) -> std::sync::MutexGuard<'_, KeptProblem> {
+        self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
 /// Solves `tr` from `y0` with the IPOPT in the shared library `library`; `options` are
 /// IPOPT options by name (int, float or str, in the option's own type). `lambda_`, `z_lo`
 /// and `z_hi` (all three or none) are starting constraint and bound multipliers, read by
-/// IPOPT when `warm_start_init_point` is "yes". Returns an `IpoptResult`; an option
-/// IPOPT rejects, a start of the wrong size or a library without IPOPT's C interface
-/// raises ValueError. Ctrl-C (checked once per iteration) stops the solve.
+/// IPOPT when `warm_start_init_point` is "yes". `kept` (a `KeptIpoptProblem`) keeps the
+/// IPOPT problem for the next solve with the same bounds and options. Returns an
+/// `IpoptResult`; an option IPOPT rejects, a start of the wrong size or a library without
+/// IPOPT's C interface raises ValueError. Ctrl-C (checked once per iteration) stops the
+/// solve.
 #[pyfunction]
-#[pyo3(signature = (tr, library_path, y0, options, lambda_=None, z_lo=None, z_hi=None))]
+#[pyo3(signature = (tr, library_path, y0, options, lambda_=None, z_lo=None, z_hi=None, kept=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn solve_ipopt<'py>(
     py: Python<'py>,
@@ -108,6 +140,7 @@ pub fn solve_ipopt<'py>(
     lambda_: Option<Vec<f64>>,
     z_lo: Option<Vec<f64>>,
     z_hi: Option<Vec<f64>>,
+    kept: Option<PyRef<'py, PyKeptIpoptProblem>>,
 ) -> PyResult<Py<PyIpoptResult>> {
     if y0.len() != tr.inner.n() {
         return Err(PyValueError::new_err(format!(
@@ -128,10 +161,18 @@ pub fn solve_ipopt<'py>(
         }
     };
     let nlp = &mut tr.inner;
+    // A kept problem another thread is solving on is left to it: this solve makes its own
+    // (waiting for it here, with the GIL held, would block that solve's Ctrl-C checks).
+    let mut kept = kept.as_ref().and_then(|k| match k.inner.try_lock() {
+        Ok(guard) => Some(guard),
+        Err(TryLockError::Poisoned(e)) => Some(e.into_inner()),
+        Err(TryLockError::WouldBlock) => None,
+    });
+    let kept = kept.as_deref_mut();
     let mut keep_going = || Python::with_gil(|py| py.check_signals().is_ok());
     let result = py
         .allow_threads(|| {
-            rusttraj_ipopt::solve(&lib, nlp, &y0, multipliers, &opts, &mut keep_going)
+            rusttraj_ipopt::solve(&lib, nlp, &y0, multipliers, &opts, &mut keep_going, kept)
         })
         .map_err(|e| PyValueError::new_err(e.0))?;
     PyIpoptResult::new_py(py, result)

@@ -33,6 +33,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sqp::solve_sqp, m)?)?;
     m.add_function(wrap_pyfunction!(ipopt::check_ipopt_options, m)?)?;
     m.add_function(wrap_pyfunction!(ipopt::solve_ipopt, m)?)?;
+    m.add_class::<ipopt::PyKeptIpoptProblem>()?;
     m.add_function(wrap_pyfunction!(sqp::check_sqp_options, m)?)?;
     m.add(
         "SCHEME_NAMES",

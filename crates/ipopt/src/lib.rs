@@ -12,6 +12,7 @@ use rusttraj_transcription::Nlp;
 use std::ffi::{c_char, c_int, c_void, CString};
 use std::fmt;
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 type Index = c_int;
@@ -450,36 +451,62 @@ unsafe extern "C" fn intermediate(
     })
 }
 
-/// An IPOPT problem, freed when dropped.
-struct Handle<'l> {
-    lib: &'l IpoptLibrary,
-    problem: Problem,
+/// What an IPOPT problem was created with: IPOPT's C interface copies the variable and
+/// constraint bounds into the problem at creation, and keeps the options set on it.
+#[derive(Debug, Clone, PartialEq)]
+struct Setup {
+    /// Variable bounds, then constraint bounds, in IPOPT's infinity.
+    x_lo: Vec<f64>,
+    x_hi: Vec<f64>,
+    g_lo: Vec<f64>,
+    g_hi: Vec<f64>,
+    nele_jac: Index,
+    nele_hess: Index,
+    options: Vec<(String, OptionValue)>,
 }
 
-impl<'l> Handle<'l> {
-    /// `CreateIpoptProblem` with this module's callbacks: variables bounded by `x_lo` and
-    /// `x_hi`, constraints by `g_lo` and `g_hi` (IPOPT copies them), and the numbers of
-    /// Jacobian and Hessian entries.
-    fn create(
-        lib: &'l IpoptLibrary,
-        x_lo: &mut [f64],
-        x_hi: &mut [f64],
-        g_lo: &mut [f64],
-        g_hi: &mut [f64],
-        nele_jac: Index,
-        nele_hess: Index,
-    ) -> Result<Self, IpoptError> {
+impl Setup {
+    /// Whether a problem created with `self` solves the same NLP as one created with
+    /// `other`: the same sizes, bit for bit the same bounds, the same options.
+    fn same_as(&self, other: &Setup) -> bool {
+        fn bits(a: &[f64], b: &[f64]) -> bool {
+            a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+        }
+        bits(&self.x_lo, &other.x_lo)
+            && bits(&self.x_hi, &other.x_hi)
+            && bits(&self.g_lo, &other.g_lo)
+            && bits(&self.g_hi, &other.g_hi)
+            && (self.nele_jac, self.nele_hess) == (other.nele_jac, other.nele_hess)
+            && self.options == other.options
+    }
+}
+
+/// An IPOPT problem, freed when dropped.
+struct Handle {
+    lib: Arc<IpoptLibrary>,
+    problem: Problem,
+    setup: Setup,
+}
+
+// SAFETY: an IPOPT problem is plain heap data owned by this handle; the driver uses it in
+// one solve at a time (a `&mut` borrow), from whichever thread runs that solve.
+unsafe impl Send for Handle {}
+
+impl Handle {
+    /// `CreateIpoptProblem` with this module's callbacks and the bounds and sizes of
+    /// `setup` (IPOPT copies the bounds); its options are for the caller to set.
+    fn create(lib: &Arc<IpoptLibrary>, mut setup: Setup) -> Result<Self, IpoptError> {
         // SAFETY: the bound arrays have the declared sizes and outlive the call.
         let problem = unsafe {
             (lib.create)(
-                index("n", x_lo.len())?,
-                x_lo.as_mut_ptr(),
-                x_hi.as_mut_ptr(),
-                index("m", g_lo.len())?,
-                g_lo.as_mut_ptr(),
-                g_hi.as_mut_ptr(),
-                nele_jac,
-                nele_hess,
+                index("n", setup.x_lo.len())?,
+                setup.x_lo.as_mut_ptr(),
+                setup.x_hi.as_mut_ptr(),
+                index("m", setup.g_lo.len())?,
+                setup.g_lo.as_mut_ptr(),
+                setup.g_hi.as_mut_ptr(),
+                setup.nele_jac,
+                setup.nele_hess,
                 0,
                 eval_f,
                 eval_g,
@@ -493,15 +520,63 @@ impl<'l> Handle<'l> {
                 "IPOPT could not create the problem (CreateIpoptProblem returned null)".into(),
             ));
         }
-        Ok(Handle { lib, problem })
+        Ok(Handle {
+            lib: Arc::clone(lib),
+            problem,
+            setup,
+        })
     }
 }
 
-impl Drop for Handle<'_> {
+impl Drop for Handle {
     fn drop(&mut self) {
         // SAFETY: `problem` came from this library's CreateIpoptProblem and is freed once.
         unsafe { (self.lib.free)(self.problem) }
     }
+}
+
+/// An IPOPT problem kept from one solve for the next ones (see [`solve`]). Creating an
+/// IPOPT problem builds IPOPT's application with its whole option registry, and freeing
+/// it tears that down again: a fixed cost of every solve (about 2 million instructions,
+/// 4 % of a 4-iteration warm solve of the ballbot at N = 25). A solve whose bounds, sizes
+/// and options equal the kept problem's runs on it again; any other solve replaces it.
+#[derive(Default)]
+pub struct KeptProblem {
+    handle: Option<Handle>,
+    reuses: usize,
+}
+
+impl fmt::Debug for KeptProblem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("KeptProblem")
+            .field("kept", &self.handle.is_some())
+            .field("reuses", &self.reuses)
+            .finish()
+    }
+}
+
+impl KeptProblem {
+    /// How many solves ran on a kept problem instead of a new one.
+    pub fn reuses(&self) -> usize {
+        self.reuses
+    }
+
+    /// The kept problem if it was created by `lib` with the same `setup`.
+    fn take_matching(&mut self, lib: &Arc<IpoptLibrary>, setup: &Setup) -> Option<Handle> {
+        let handle = self.handle.take()?;
+        if Arc::ptr_eq(&handle.lib, lib) && handle.setup.same_as(setup) {
+            self.reuses += 1;
+            Some(handle)
+        } else {
+            None
+        }
+    }
+}
+
+/// Whether a problem with these options can be solved again: not with an `output_file`,
+/// which IPOPT opens once per problem and would append the next solve to.
+fn reusable(options: &[(String, OptionValue)]) -> bool {
+    !options.iter().any(|(name, _)| name == "output_file")
 }
 
 fn index(what: &str, v: usize) -> Result<Index, IpoptError> {
@@ -540,10 +615,10 @@ fn check_len(name: &str, v: &[f64], want: usize) -> Result<(), IpoptError> {
 /// An option IPOPT rejects in every type is an error naming it; IPOPT's reason goes to its
 /// console output (standard output).
 fn set_options(
-    handle: &Handle<'_>,
+    handle: &Handle,
     options: &[(String, OptionValue)],
 ) -> Result<Vec<(String, OptionValue)>, IpoptError> {
-    let lib = handle.lib;
+    let lib = &handle.lib;
     let mut accepted = Vec::with_capacity(options.len());
     for (name, value) in options {
         let key = CString::new(name.as_str())
@@ -584,14 +659,22 @@ fn set_options(
 /// and returns them in the types IPOPT accepted (see [`set_options`]); the error [`solve`]
 /// would give for the first option IPOPT rejects.
 pub fn check_options(
-    lib: &IpoptLibrary,
+    lib: &Arc<IpoptLibrary>,
     options: &[(String, OptionValue)],
 ) -> Result<Vec<(String, OptionValue)>, IpoptError> {
-    let (mut lo, mut hi) = ([0.0], [1.0]);
     // One variable with its bounds, no constraints; never solved, so the callbacks are
     // never called.
-    let handle = Handle::create(lib, &mut lo, &mut hi, &mut [], &mut [], 0, 0)?;
-    set_options(&handle, options)
+    let setup = Setup {
+        x_lo: vec![0.0],
+        x_hi: vec![1.0],
+        g_lo: vec![],
+        g_hi: vec![],
+        nele_jac: 0,
+        nele_hess: 0,
+        options: options.to_vec(),
+    };
+    let handle = Handle::create(lib, setup)?;
+    set_options(&handle, &handle.setup.options)
 }
 
 /// Solves `nlp` from `y0` (and the multipliers `start`, see [`StartMultipliers`]) with
@@ -599,14 +682,17 @@ pub fn check_options(
 /// once per iteration; returning false stops the solve (IPOPT status 5, with
 /// `stopped_by_caller` set). An option IPOPT rejects or a start of the wrong size is an
 /// error naming it (numbers are passed in whichever number type IPOPT accepts for
-/// the option, see [`check_options`]); a solver failure is a status.
+/// the option, see [`check_options`]); a solver failure is a status. With `kept`, the
+/// solve runs on the problem kept there if that was created with the same bounds, sizes
+/// and options (see [`KeptProblem`]), and leaves its own problem there for the next one.
 pub fn solve(
-    lib: &IpoptLibrary,
+    lib: &Arc<IpoptLibrary>,
     nlp: &mut dyn Nlp,
     y0: &[f64],
     start: Option<StartMultipliers<'_>>,
     options: &[(String, OptionValue)],
     keep_going: &mut dyn FnMut() -> bool,
+    kept: Option<&mut KeptProblem>,
 ) -> Result<IpoptResult, IpoptError> {
     let (n, m) = (nlp.n(), nlp.m());
     check_len("y0", y0, n)?;
@@ -615,7 +701,7 @@ pub fn solve(
         check_len("z_lo", start.z_lo, n)?;
         check_len("z_hi", start.z_hi, n)?;
     }
-    let (mut y_lo, mut y_hi) = {
+    let (mut x_lo, mut x_hi) = {
         let (lo, hi) = nlp.variable_bounds();
         (lo.to_vec(), hi.to_vec())
     };
@@ -624,22 +710,34 @@ pub fn solve(
         (lo.to_vec(), hi.to_vec())
     };
     // IPOPT's infinity is 1e19 by default (nlp_lower/upper_bound_inf).
-    for v in y_lo.iter_mut().chain(g_lo.iter_mut()) {
+    for v in x_lo.iter_mut().chain(g_lo.iter_mut()) {
         if *v == f64::NEG_INFINITY {
             *v = -1e20;
         }
     }
-    for v in y_hi.iter_mut().chain(g_hi.iter_mut()) {
+    for v in x_hi.iter_mut().chain(g_hi.iter_mut()) {
         if *v == f64::INFINITY {
             *v = 1e20;
         }
     }
-    let nele_jac = index("jacobian entries", nlp.jacobian_structure().0.len())?;
-    let nele_hess = index("hessian entries", nlp.hessian_structure().0.len())?;
-    let handle = Handle::create(
-        lib, &mut y_lo, &mut y_hi, &mut g_lo, &mut g_hi, nele_jac, nele_hess,
-    )?;
-    set_options(&handle, options)?;
+    let setup = Setup {
+        x_lo,
+        x_hi,
+        g_lo,
+        g_hi,
+        nele_jac: index("jacobian entries", nlp.jacobian_structure().0.len())?,
+        nele_hess: index("hessian entries", nlp.hessian_structure().0.len())?,
+        options: options.to_vec(),
+    };
+    let mut kept = kept.filter(|_| reusable(options));
+    let handle = match kept.as_mut().and_then(|k| k.take_matching(lib, &setup)) {
+        Some(handle) => handle,
+        None => {
+            let handle = Handle::create(lib, setup)?;
+            set_options(&handle, options)?;
+            handle
+        }
+    };
     // SAFETY: the callback has the C interface's signature.
     unsafe { (lib.set_intermediate)(handle.problem, intermediate) };
     let mut y = y0.to_vec();
@@ -674,7 +772,9 @@ pub fn solve(
         )
     };
     state.timings.total = t0.elapsed();
-    drop(handle);
+    if let Some(kept) = kept {
+        kept.handle = Some(handle);
+    }
     Ok(IpoptResult {
         status,
         stopped_by_caller: state.stopped,
