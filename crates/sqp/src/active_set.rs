@@ -63,6 +63,18 @@ const STATIC_REG: f64 = 1e-10;
 const MAX_REFINEMENT: usize = 8;
 /// Refinement stops once the residual is below this, relative to the right-hand side.
 const REFINEMENT_TOL: f64 = 1e-13;
+/// Refinement also stops once the residual is below this (relative as
+/// [`REFINEMENT_TOL`]) and the last step changed `d` by at most [`SETTLED_CHANGE`] of its
+/// size. Refinement steps (one back-solve each) were most of the active-set solve's
+/// back-solves: this rule saved 10-25 % of them on the ballbot's one_obstacle from the
+/// zero guess (N = 100-190) with the same iterates. The residual alone at 1e-11 saved
+/// 25-35 %, but the trust-region globalisation then lost its tiny steps near the solution
+/// (two_obstacles_bounds from the incremental guess: 27 iterations became a numerical
+/// failure after 800), whose relative accuracy a residual relative to the gradient does
+/// not bound.
+const SETTLED_TOL: f64 = 1e-11;
+/// See [`SETTLED_TOL`].
+const SETTLED_CHANGE: f64 = 1e-6;
 /// A solve whose final relative residual exceeds this is rejected (singular `A_W`).
 const RESIDUAL_LIMIT: f64 = 1e-9;
 
@@ -709,10 +721,13 @@ impl ActiveSetQp {
             for (x, &dx) in self.x.iter_mut().zip(&self.residual) {
                 *x += dx;
             }
+            let change = max_abs(&self.residual[..n]);
             let system = (data, self.shift, self.working.as_slice());
             kkt_residual(system, &self.rhs, &self.x, &mut self.residual);
-            norm = self.residual.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-            if !norm.is_finite() || norm <= REFINEMENT_TOL * scale {
+            norm = max_abs(&self.residual);
+            let settled =
+                norm <= SETTLED_TOL * scale && change <= SETTLED_CHANGE * max_abs(&self.x[..n]);
+            if !norm.is_finite() || norm <= REFINEMENT_TOL * scale || settled {
                 break;
             }
         }
@@ -830,6 +845,11 @@ impl ActiveSetQp {
     }
 }
 
+/// The largest magnitude in `v`.
+fn max_abs(v: &[f64]) -> f64 {
+    v.iter().fold(0.0_f64, |m, x| m.max(x.abs()))
+}
+
 /// Writes the rows' slacks `s = b - A d` into `s` and returns the primal tolerance
 /// `tol (1 + |b|_inf)` that [`ActiveSetQp::check`] and its elastic counterpart test them
 /// against.
@@ -909,6 +929,7 @@ mod tests {
     /// A random convex QP: `P = M'M + 0.1 I` (dense upper triangle), `n_eq` equality
     /// rows and `n_ineq` inequality rows, feasible at a random point with half of the
     /// inequalities tight there.
+    #[derive(Clone)]
     struct RandomQp {
         p: CscMatrix<f64>,
         a: CscMatrix<f64>,
@@ -1073,6 +1094,48 @@ mod tests {
         a.iter().zip(b).fold(0.0, |m, (x, y)| m.max((x - y).abs()))
     }
 
+    /// A QP whose step is tiny against its gradient (near an SQP solution, where the
+    /// gradient is balanced by the multipliers): refinement stops on the residual relative
+    /// to the gradient only once the step itself has settled, so the step keeps its
+    /// relative accuracy. The exact solution `(d, z)` is built in: `b = A d`,
+    /// `q = -(P d + A'z)`.
+    #[test]
+    fn tiny_steps_keep_their_relative_accuracy() {
+        for seed in 0..10 {
+            for size in [1e-4, 1e-7, 1e-10] {
+                let mut qp = random_qp(seed, 12, 5, 0);
+                let mut rng = Lcg(100 + seed);
+                let d: Vec<f64> = (0..12).map(|_| size * rng.next()).collect();
+                let z: Vec<f64> = (0..5).map(|_| 0.05 * rng.next()).collect();
+                let mut b = vec![0.0; 5];
+                let mut q = gradient(
+                    &RandomQp {
+                        q: vec![0.0; 12],
+                        ..qp.clone()
+                    },
+                    &d,
+                );
+                for col in 0..12 {
+                    for k in qp.a.colptr[col]..qp.a.colptr[col + 1] {
+                        let (row, v) = (qp.a.rowval[k], qp.a.nzval[k]);
+                        b[row] += v * d[col];
+                        q[col] += v * z[row];
+                    }
+                }
+                qp.b = b;
+                qp.q = q.iter().map(|v| -v).collect();
+                let (d2, z2, _) = solve_from(&qp, &[true; 5], 0).expect("an equality QP");
+                let scale = max_abs(&d);
+                assert!(
+                    max_diff(&d, &d2) <= 1e-6 * scale,
+                    "seed {seed}, |d| {size}: error {} against {scale}",
+                    max_diff(&d, &d2)
+                );
+                assert!(max_diff(&z, &z2) <= 1e-9, "seed {seed}, |d| {size}");
+            }
+        }
+    }
+
     #[test]
     fn the_correct_active_set_gives_the_clarabel_solution() {
         for seed in 0..20 {
@@ -1081,8 +1144,9 @@ mod tests {
             let active: Vec<bool> = (0..qp.a.m).map(|r| r < qp.n_eq || z[r] > s[r]).collect();
             let (d2, z2, s2) = solve_from(&qp, &active, 0).expect("the optimal active set");
             let violation = kkt_violation(&qp, &d2, &z2, &s2);
+            // Refinement may stop at SETTLED_TOL relative to 1 + |rhs| (data of order 1).
             assert!(
-                violation < 1e-11,
+                violation < 10.0 * SETTLED_TOL,
                 "seed {seed}: KKT violated by {violation}"
             );
             assert!(
