@@ -5,6 +5,7 @@
 //! which implements the solver-facing [`Nlp`] interface with exact sparse derivatives.
 
 pub mod nlp;
+mod parallel;
 pub mod problem;
 pub mod scheme;
 mod sizes;

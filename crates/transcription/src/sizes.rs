@@ -91,8 +91,8 @@ impl Sizes {
             .checked_mul(s.node_hess_entries)?
             .checked_add(intervals.checked_mul(s.interval_hess_entries)?)?
             .checked_add(s.terminal_hess_entries)?;
-        // f, jac, mu, model Hessian at the nodes; z, f, jac, multipliers, model Hessian at
-        // the midpoints; two cached points of n.
+        // f, jac, mu, model Hessian at the nodes; z, f, jac, multipliers, gradient, model
+        // Hessian at the midpoints; each block's Hessian values; two cached points of n.
         let hess_block = s.nz.checked_mul(s.nz)?;
         let per_node =
             s.nx.checked_mul(s.nz)?
@@ -100,11 +100,12 @@ impl Sizes {
                 .checked_add(hess_block)?;
         let per_interval =
             s.nx.checked_mul(s.nz)?
-                .checked_add(s.nx.checked_mul(2)?.checked_add(s.nz)?)?
+                .checked_add(s.nx.checked_mul(2)?.checked_add(s.nz.checked_mul(2)?)?)?
                 .checked_add(hess_block)?;
         let scratch = nodes
             .checked_mul(per_node)?
             .checked_add(intervals.checked_mul(per_interval)?)?
+            .checked_add(hess_max)?
             .checked_add(n.checked_mul(2)?)?;
         let floats = n
             .checked_mul(2)?

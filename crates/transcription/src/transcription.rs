@@ -16,14 +16,18 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::nlp::Nlp;
+use crate::parallel::{self, pieces, task_ranges};
 use crate::problem::{Problem, ProblemError, Terminal};
 use crate::scheme::{Guess, Scheme};
 use crate::sizes::{Shape, Sizes};
 use std::collections::HashMap;
+use std::ops::Range;
 use std::sync::Arc;
 use term_blocks::TermBlocks;
 
 mod term_blocks;
+#[cfg(test)]
+mod tests;
 
 /// Scratch space reused by every evaluation (no allocation per call).
 #[derive(Debug, Clone, Default)]
@@ -38,33 +42,90 @@ struct Scratch {
     mid_f: Vec<f64>,
     /// Jacobians at the midpoints.
     mid_jac: Vec<f64>,
-    /// Local dense defect Jacobian, `nx x W`.
-    local_jac: Vec<f64>,
-    /// Local dense Lagrangian Hessian, `W x W`.
-    local_hess: Vec<f64>,
-    /// `C = d(x_c, u_c)/d(z_k, z_{k+1}, dT)`, row-major (`nz` rows of `W`).
-    c: Vec<f64>,
-    /// `(4 dT/6) H_g C`, row-major.
-    hc: Vec<f64>,
-    /// Model Hessian buffer, `nz x nz`.
-    hz: Vec<f64>,
     /// Hermite-Simpson midpoint multipliers `-sigma_k`, `(N-1) x nx`.
     mid_lam: Vec<f64>,
     /// Model Hessians at the midpoints, `(N-1) x nz x nz`.
     mid_hess: Vec<f64>,
+    /// Gradients `obj_factor grad psi - sigma_k' J` at the midpoints, `(N-1) x nz`
+    /// (Hermite-Simpson).
+    mid_grad: Vec<f64>,
     /// Model Hessians at the nodes, `N x nz x nz`.
     node_hess: Vec<f64>,
     /// Accumulated model-Hessian multipliers per node, `N x nx`.
     mu: Vec<f64>,
-    /// Small vectors of length `nz` / `W`.
-    vz: Vec<f64>,
-    vw: Vec<f64>,
+    /// Each interval block's Hessian on its entries, `(N-1) x` entries per interval.
+    interval_vals: Vec<f64>,
+    /// One per task of the larger of the node and interval task lists, then one per
+    /// interval task (the Hessian runs both lists at once).
+    locals: Vec<Local>,
     /// Which point the node values `f`/`jac` hold: solvers evaluate the objective, the
     /// constraints and both derivatives at the same point, so they are reused until `y`
     /// changes.
     nodes_at: PointCache,
     /// Which point the midpoint values hold.
     mid_at: PointCache,
+}
+
+/// The small dense blocks of one task (see `parallel`).
+#[derive(Debug, Clone, Default)]
+struct Local {
+    /// Local dense defect Jacobian, `nx x W`.
+    jac: Vec<f64>,
+    /// Local dense Lagrangian Hessian, `W x W`.
+    hess: Vec<f64>,
+    /// `C = d(x_c, u_c)/d(z_k, z_{k+1}, dT)`, row-major (`nz` rows of `W`).
+    c: Vec<f64>,
+    /// `(4 dT/6) H_g C`, row-major.
+    hc: Vec<f64>,
+    /// Model Hessian buffer, `nz x nz`.
+    hz: Vec<f64>,
+    /// Small vectors of length `nz` / `W`.
+    vz: Vec<f64>,
+    vw: Vec<f64>,
+}
+
+impl Local {
+    fn new(nx: usize, nz: usize) -> Local {
+        let w = 2 * nz + 1;
+        Local {
+            jac: vec![0.0; nx * w],
+            hess: vec![0.0; w * w],
+            c: vec![0.0; nz * w],
+            hc: vec![0.0; nz * w],
+            hz: vec![0.0; nz * nz],
+            vz: vec![0.0; nz],
+            vw: vec![0.0; w],
+        }
+    }
+}
+
+/// The node values at the current point, read by the interval tasks.
+#[derive(Clone, Copy)]
+struct NodeValues<'a> {
+    /// `f` at every node, `N x nx`.
+    f: &'a [f64],
+    /// The model Jacobians at every node, `N x nx x nz`.
+    jac: &'a [f64],
+}
+
+/// One task of [`Transcription::hessian_values`].
+enum HessianTask<'a> {
+    /// Intervals `range`: their blocks into `vals`, through the midpoint model Hessians
+    /// `mid_hess` (Hermite-Simpson) with the multipliers `mid_lam`.
+    Intervals {
+        range: Range<usize>,
+        mid_lam: &'a mut [f64],
+        mid_hess: &'a mut [f64],
+        vals: &'a mut [f64],
+        local: &'a mut Local,
+    },
+    /// Nodes `range`: their blocks into `vals`, through the model Hessians `node_hess`.
+    Nodes {
+        range: Range<usize>,
+        node_hess: &'a mut [f64],
+        vals: &'a mut [f64],
+        local: &'a mut Local,
+    },
 }
 
 /// How much of a point's evaluation the scratch space holds.
@@ -133,6 +194,8 @@ pub struct Transcription {
     jac_cols: Vec<usize>,
     /// Structural entries `(row, local col)` of one interval's defect block.
     defect_entries: Vec<(usize, usize)>,
+    /// The same entries as offsets `row * W + col` into the dense local block.
+    defect_offsets: Vec<usize>,
     /// Structural entries `(i, q)` of the model Jacobian's state columns (`q < nx`): the
     /// terms of `J_c C` (Hermite-Simpson).
     jac_state_entries: Vec<(usize, usize)>,
@@ -143,10 +206,12 @@ pub struct Transcription {
     hess_cols: Vec<usize>,
     /// Lower-triangle entries `(i, j)` of a node block (`nz x nz`).
     node_hess_entries: Vec<(usize, usize)>,
-    /// Global Hessian index of node `k`'s entry `e`: `node_hess_map[k * len + e]`.
-    node_hess_map: Vec<usize>,
+    /// The same entries as offsets `i * nz + j` into a dense node block.
+    node_hess_offsets: Vec<usize>,
     /// Lower-triangle entries `(i, j)` of an interval block (`W x W`).
     interval_hess_entries: Vec<(usize, usize)>,
+    /// The same entries as offsets `i * W + j` into a dense interval block.
+    interval_hess_offsets: Vec<usize>,
     /// Global Hessian index of interval `k`'s entry `e`.
     interval_hess_map: Vec<usize>,
     /// Structurally non-zero rows of each column of `C` (Hermite-Simpson).
@@ -158,6 +223,10 @@ pub struct Transcription {
     fixed_goal: Vec<usize>,
     /// Structure and scratch space of the terminal cost and path constraints.
     blocks: TermBlocks,
+    /// The node ranges evaluated as one task each (see `parallel`).
+    node_tasks: Vec<Range<usize>>,
+    /// The interval ranges evaluated as one task each.
+    interval_tasks: Vec<Range<usize>>,
     scratch: Scratch,
 }
 
@@ -187,18 +256,22 @@ impl Transcription {
             jac_rows: vec![],
             jac_cols: vec![],
             defect_entries: vec![],
+            defect_offsets: vec![],
             jac_state_entries: vec![],
             jac_row_span: vec![],
             hess_rows: vec![],
             hess_cols: vec![],
             node_hess_entries: vec![],
-            node_hess_map: vec![],
+            node_hess_offsets: vec![],
             interval_hess_entries: vec![],
+            interval_hess_offsets: vec![],
             interval_hess_map: vec![],
             c_cols: vec![],
             hg_entries: vec![],
             fixed_goal: problem.fixed_goal(),
             blocks: TermBlocks::default(),
+            node_tasks: vec![],
+            interval_tasks: vec![],
             scratch: Scratch::default(),
             problem,
         };
@@ -220,6 +293,12 @@ impl Transcription {
             .collect();
         t.node_hess_entries = t.node_hessian_pattern();
         t.interval_hess_entries = t.interval_hessian_pattern();
+        let offsets = |entries: &[(usize, usize)], cols: usize| -> Vec<usize> {
+            entries.iter().map(|&(i, j)| i * cols + j).collect()
+        };
+        t.defect_offsets = offsets(&t.defect_entries, 2 * nz + 1);
+        t.node_hess_offsets = offsets(&t.node_hess_entries, nz);
+        t.interval_hess_offsets = offsets(&t.interval_hess_entries, 2 * nz + 1);
         (t.c_cols, t.hg_entries) = t.midpoint_product_columns();
         let shape = Shape {
             nx,
@@ -255,7 +334,6 @@ impl Transcription {
     fn allocate(&mut self, sizes: &Sizes) -> Result<(), ProblemError> {
         let (nodes, nx, nz) = (self.nodes, self.nx, self.nz);
         let intervals = nodes - 1;
-        let w = 2 * nz + 1;
         let (n, m) = (sizes.n, sizes.m);
         self.n = n;
         self.m = m;
@@ -266,23 +344,23 @@ impl Transcription {
         self.jac_rows = sizes.reserved(sizes.jac_nnz)?;
         self.jac_cols = sizes.reserved(sizes.jac_nnz)?;
         // Bounded by `sizes.scratch`, which was computed with checked arithmetic.
+        self.node_tasks = task_ranges(nodes, nodes);
+        self.interval_tasks = task_ranges(intervals, nodes);
+        let locals =
+            self.node_tasks.len().max(self.interval_tasks.len()) + self.interval_tasks.len();
         self.scratch = Scratch {
             f: sizes.filled(nodes * nx, 0.0)?,
             jac: sizes.filled(nodes * nx * nz, 0.0)?,
             mid_z: sizes.filled(intervals * nz, 0.0)?,
             mid_f: sizes.filled(intervals * nx, 0.0)?,
             mid_jac: sizes.filled(intervals * nx * nz, 0.0)?,
-            local_jac: vec![0.0; nx * w],
-            local_hess: vec![0.0; w * w],
-            c: vec![0.0; nz * w],
-            hc: vec![0.0; nz * w],
-            hz: vec![0.0; nz * nz],
             mid_lam: sizes.filled(intervals * nx, 0.0)?,
             mid_hess: sizes.filled(intervals * nz * nz, 0.0)?,
+            mid_grad: sizes.filled(intervals * nz, 0.0)?,
             node_hess: sizes.filled(nodes * nz * nz, 0.0)?,
             mu: sizes.filled(nodes * nx, 0.0)?,
-            vz: vec![0.0; nz],
-            vw: vec![0.0; w],
+            interval_vals: sizes.filled(intervals * self.interval_hess_entries.len(), 0.0)?,
+            locals: vec![Local::new(nx, nz); locals],
             nodes_at: PointCache::with_capacity(sizes)?,
             mid_at: PointCache::with_capacity(sizes)?,
         };
@@ -545,10 +623,11 @@ impl Transcription {
             sizes.reserved(sizes.hess_max)?,
             sizes.reserved(sizes.hess_max)?,
         );
-        let mut node_map = sizes.reserved(self.nodes * self.node_hess_entries.len())?;
+        // The node blocks come first, node by node: they share no entry, so node `k`'s
+        // entry `e` is entry `k * len + e` of the Hessian.
         for k in 0..self.nodes {
             for &(i, j) in &self.node_hess_entries {
-                node_map.push(add(k * nz + i, k * nz + j, &mut rows, &mut cols));
+                add(k * nz + i, k * nz + j, &mut rows, &mut cols);
             }
         }
         let mut interval_map =
@@ -569,7 +648,6 @@ impl Transcription {
         cols.shrink_to_fit();
         self.hess_rows = rows;
         self.hess_cols = cols;
-        self.node_hess_map = node_map;
         self.interval_hess_map = interval_map;
         Ok(())
     }
@@ -749,14 +827,24 @@ impl Transcription {
         if self.scratch.nodes_at.holds(y, need) {
             return;
         }
+        let (nx, nz) = (self.nx, self.nz);
         let model = self.problem.model.as_ref();
-        let zs = &y[..self.nodes * self.nz];
+        let s = &mut self.scratch;
+        let ranges = &self.node_tasks;
+        let fs = pieces(&mut s.f, ranges, nx);
         if with_jac {
-            model.jacobian_many(zs, &mut self.scratch.f, &mut self.scratch.jac);
+            let jacs = pieces(&mut s.jac, ranges, nx * nz);
+            let tasks: Vec<_> = ranges.iter().zip(fs).zip(jacs).collect();
+            parallel::run(tasks, |((r, f), jac)| {
+                model.jacobian_many(&y[r.start * nz..r.end * nz], f, jac)
+            });
         } else {
-            model.f_many(zs, &mut self.scratch.f);
+            let tasks: Vec<_> = ranges.iter().zip(fs).collect();
+            parallel::run(tasks, |(r, f)| {
+                model.f_many(&y[r.start * nz..r.end * nz], f)
+            });
         }
-        self.scratch.nodes_at.record(y, need);
+        s.nodes_at.record(y, need);
     }
 
     /// Hermite-Simpson midpoints, their `f` (and Jacobians), unless already there for this
@@ -767,26 +855,51 @@ impl Transcription {
             return;
         }
         let (nx, nz) = (self.nx, self.nz);
+        let mut s = std::mem::take(&mut self.scratch);
+        let nodes = NodeValues {
+            f: &s.f,
+            jac: &s.jac,
+        };
+        let ranges = &self.interval_tasks;
+        let zs = pieces(&mut s.mid_z, ranges, nz);
+        let fs = pieces(&mut s.mid_f, ranges, nx);
+        let jacs = pieces(&mut s.mid_jac, ranges, nx * nz);
+        let tasks: Vec<_> = ranges.iter().zip(zs).zip(fs).zip(jacs).collect();
+        parallel::run(tasks, |(((r, z), f), jac)| {
+            self.midpoints(y, nodes, r.clone(), z, f, with_jac.then_some(jac))
+        });
+        s.mid_at.record(y, need);
+        self.scratch = s;
+    }
+
+    /// Hermite-Simpson midpoints of intervals `range` into `zc`, their `f` into `fc` and,
+    /// if given, their Jacobians into `jc` (the parts of those arrays for `range`).
+    fn midpoints(
+        &self,
+        y: &[f64],
+        nodes: NodeValues<'_>,
+        range: Range<usize>,
+        zc: &mut [f64],
+        fc: &mut [f64],
+        jc: Option<&mut [f64]>,
+    ) {
+        let (nx, nz) = (self.nx, self.nz);
         let dt = y[self.n - 1];
-        let model = self.problem.model.as_ref();
-        let s = &mut self.scratch;
-        for k in 0..self.nodes - 1 {
+        let f = nodes.f;
+        for (k, zc) in range.zip(zc.chunks_exact_mut(nz)) {
             let (za, zb) = (&y[k * nz..(k + 1) * nz], &y[(k + 1) * nz..(k + 2) * nz]);
-            let zc = &mut s.mid_z[k * nz..(k + 1) * nz];
             for i in 0..nx {
-                zc[i] =
-                    0.5 * (za[i] + zb[i]) + dt / 8.0 * (s.f[k * nx + i] - s.f[(k + 1) * nx + i]);
+                zc[i] = 0.5 * (za[i] + zb[i]) + dt / 8.0 * (f[k * nx + i] - f[(k + 1) * nx + i]);
             }
             for i in nx..nz {
                 zc[i] = 0.5 * (za[i] + zb[i]);
             }
         }
-        if with_jac {
-            model.jacobian_many(&s.mid_z, &mut s.mid_f, &mut s.mid_jac);
-        } else {
-            model.f_many(&s.mid_z, &mut s.mid_f);
+        let model = self.problem.model.as_ref();
+        match jc {
+            Some(jc) => model.jacobian_many(zc, fc, jc),
+            None => model.f_many(zc, fc),
         }
-        s.mid_at.record(y, need);
     }
 
     /// Quadrature weight of node `k` (times `dT`) and of the midpoints, per scheme.
@@ -951,45 +1064,35 @@ impl Nlp for Transcription {
 
     fn gradient(&mut self, y: &[f64], grad: &mut [f64]) {
         let (nx, nz, dt) = (self.nx, self.nz, y[self.n - 1]);
-        let mut gz = std::mem::take(&mut self.scratch.vz);
+        let mut local = std::mem::take(&mut self.scratch.locals[0]);
         let mut d_dt = 0.0;
         for k in 0..self.nodes {
             let w = self.node_weight(k);
             let z = self.z(y, k);
-            self.cost_gradient(z, &mut gz);
+            self.cost_gradient(z, &mut local.vz);
             for i in 0..nz {
-                grad[k * nz + i] = dt * w * gz[i];
+                grad[k * nz + i] = dt * w * local.vz[i];
             }
             d_dt += w * psi(&self.problem, nx, z);
         }
         if self.scheme == Scheme::HermiteSimpson {
             self.eval_nodes(y, true);
             self.eval_midpoints(y, false);
-            let mut local = std::mem::take(&mut self.scratch.vw);
+            let s = &self.scratch;
             for k in 0..self.nodes - 1 {
-                let zc = &self.scratch.mid_z[k * nz..(k + 1) * nz];
+                let zc = &s.mid_z[k * nz..(k + 1) * nz];
                 d_dt += 4.0 / 6.0 * psi(&self.problem, nx, zc);
-                self.cost_gradient(zc, &mut gz);
-                pullback(
-                    nx,
-                    nz,
-                    &self.scratch.f,
-                    &self.scratch.jac,
-                    k,
-                    dt,
-                    &gz,
-                    &mut local,
-                );
+                self.cost_gradient(zc, &mut local.vz);
+                pullback(nx, nz, &s.f, &s.jac, k, dt, &local.vz, &mut local.vw);
                 let scale = 4.0 / 6.0 * dt;
                 for l in 0..2 * nz {
-                    grad[k * nz + l] += scale * local[l];
+                    grad[k * nz + l] += scale * local.vw[l];
                 }
-                d_dt += scale * local[2 * nz];
+                d_dt += scale * local.vw[2 * nz];
             }
-            self.scratch.vw = local;
         }
         grad[self.n - 1] = d_dt;
-        self.scratch.vz = gz;
+        self.scratch.locals[0] = local;
         self.add_terminal_gradient(y, grad);
     }
 
@@ -1041,49 +1144,52 @@ impl Nlp for Transcription {
     }
 
     fn jacobian_values(&mut self, y: &[f64], values: &mut [f64]) {
-        let (nx, nz, dt) = (self.nx, self.nz, y[self.n - 1]);
-        let w = 2 * nz + 1;
+        let (nx, nz) = (self.nx, self.nz);
         self.eval_nodes(y, true);
-        if self.scheme == Scheme::HermiteSimpson {
-            self.eval_midpoints(y, true);
-        }
-        let mut d = std::mem::take(&mut self.scratch.local_jac);
+        let hs = self.scheme == Scheme::HermiteSimpson;
+        // The midpoints are evaluated in the same tasks as the defects they enter.
+        let fresh_midpoints = hs && !self.scratch.mid_at.holds(y, Level::Jacobians);
         let per = self.defect_entries.len();
-        for k in 0..self.nodes - 1 {
-            let out = &mut values[k * per..(k + 1) * per];
-            if self.scheme == Scheme::HermiteSimpson {
-                self.hermite_simpson_defect_values(k, dt, &mut d, out);
-                continue;
-            }
-            let s = &self.scratch;
-            let (ja, jb) = (
-                &s.jac[k * nx * nz..(k + 1) * nx * nz],
-                &s.jac[(k + 1) * nx * nz..(k + 2) * nx * nz],
-            );
-            let (fa, fb) = (&s.f[k * nx..(k + 1) * nx], &s.f[(k + 1) * nx..(k + 2) * nx]);
-            d.iter_mut().for_each(|v| *v = 0.0);
-            for i in 0..nx {
-                let r = &mut d[i * w..(i + 1) * w];
-                r[i] = -1.0;
-                r[nz + i] = 1.0;
-                if self.scheme == Scheme::Euler {
-                    for j in 0..nz {
-                        r[j] -= dt * ja[i * nz + j];
-                    }
-                    r[w - 1] = -fa[i];
-                } else {
-                    for j in 0..nz {
-                        r[j] -= dt / 2.0 * ja[i * nz + j];
-                        r[nz + j] -= dt / 2.0 * jb[i * nz + j];
-                    }
-                    r[w - 1] = -(fa[i] + fb[i]) / 2.0;
+        let mut s = std::mem::take(&mut self.scratch);
+        {
+            let nodes = NodeValues {
+                f: &s.f,
+                jac: &s.jac,
+            };
+            let ranges = &self.interval_tasks;
+            let outs = pieces(&mut values[..(self.nodes - 1) * per], ranges, per);
+            let zs = pieces(&mut s.mid_z, ranges, nz);
+            let fs = pieces(&mut s.mid_f, ranges, nx);
+            let jacs = pieces(&mut s.mid_jac, ranges, nx * nz);
+            let locals = s.locals.iter_mut();
+            let tasks: Vec<_> = ranges
+                .iter()
+                .zip(outs)
+                .zip(zs.into_iter().zip(fs).zip(jacs))
+                .zip(locals)
+                .collect();
+            parallel::run(tasks, |(((r, out), ((zc, fc), jc)), local)| {
+                if fresh_midpoints {
+                    self.midpoints(y, nodes, r.clone(), zc, fc, Some(jc));
                 }
-            }
-            for (v, &(i, l)) in out.iter_mut().zip(&self.defect_entries) {
-                *v = d[i * w + l];
-            }
+                for (k, out) in r.clone().zip(out.chunks_exact_mut(per)) {
+                    let at = k - r.start;
+                    if hs {
+                        let mid = NodeValues {
+                            f: &fc[at * nx..(at + 1) * nx],
+                            jac: &jc[at * nx * nz..(at + 1) * nx * nz],
+                        };
+                        self.hermite_simpson_defect_values(y, k, nodes, mid, &mut local.jac, out);
+                    } else {
+                        self.explicit_defect_values(y, k, nodes, &mut local.jac, out);
+                    }
+                }
+            });
         }
-        self.scratch.local_jac = d;
+        if fresh_midpoints {
+            s.mid_at.record(y, Level::Jacobians);
+        }
+        self.scratch = s;
         let mut idx = (self.nodes - 1) * per;
         let terminal = self.terminal_rows();
         values[idx..idx + terminal]
@@ -1108,33 +1214,170 @@ impl Nlp for Transcription {
     }
 
     fn hessian_values(&mut self, y: &[f64], obj_factor: f64, lambda: &[f64], values: &mut [f64]) {
-        let (nx, nz, dt, nodes) = (self.nx, self.nz, y[self.n - 1], self.nodes);
-        let w = 2 * nz + 1;
-        values.iter_mut().for_each(|v| *v = 0.0);
+        let (nx, nz) = (self.nx, self.nz);
         self.eval_nodes(y, true);
-        let hs = self.scheme == Scheme::HermiteSimpson;
-        if hs {
+        if self.scheme == Scheme::HermiteSimpson {
             self.eval_midpoints(y, true);
         }
-        let (alpha_a, alpha_b) = self.end_weights();
         let mut s = std::mem::take(&mut self.scratch);
+        self.node_multipliers(y, obj_factor, lambda, &mut s);
+        let (per, per_node) = (
+            self.interval_hess_entries.len(),
+            self.node_hess_entries.len(),
+        );
+        {
+            // The node blocks are the first entries (see `build_hessian_structure`): the
+            // node tasks write them, the rest starts at zero.
+            let (node_values, rest) = values.split_at_mut(self.nodes * per_node);
+            rest.iter_mut().for_each(|v| *v = 0.0);
+            let nodes = NodeValues {
+                f: &s.f,
+                jac: &s.jac,
+            };
+            let (intervals, node_ranges) = (&self.interval_tasks, &self.node_tasks);
+            let (interval_locals, node_locals) = s.locals.split_at_mut(intervals.len());
+            // The intervals first: with the midpoints' model Hessians they are the larger
+            // tasks.
+            let tasks: Vec<_> = intervals
+                .iter()
+                .zip(pieces(&mut s.mid_lam, intervals, nx))
+                .zip(pieces(&mut s.mid_hess, intervals, nz * nz))
+                .zip(pieces(&mut s.interval_vals, intervals, per))
+                .zip(interval_locals)
+                .map(
+                    |((((range, mid_lam), mid_hess), vals), local)| HessianTask::Intervals {
+                        range: range.clone(),
+                        mid_lam,
+                        mid_hess,
+                        vals,
+                        local,
+                    },
+                )
+                .chain(
+                    node_ranges
+                        .iter()
+                        .zip(pieces(&mut s.node_hess, node_ranges, nz * nz))
+                        .zip(pieces(node_values, node_ranges, per_node))
+                        .zip(node_locals)
+                        .map(|(((range, node_hess), vals), local)| HessianTask::Nodes {
+                            range: range.clone(),
+                            node_hess,
+                            vals,
+                            local,
+                        }),
+                )
+                .collect();
+            let (mu, mid_z, mid_grad) = (&s.mu, &s.mid_z, &s.mid_grad);
+            parallel::run(tasks, |task| match task {
+                HessianTask::Intervals {
+                    range,
+                    mid_lam,
+                    mid_hess,
+                    vals,
+                    local,
+                } => {
+                    let mids = (mid_z.as_slice(), mid_grad.as_slice());
+                    let out = (mid_lam, mid_hess, vals);
+                    self.interval_hessians(y, obj_factor, lambda, nodes, mids, range, out, local)
+                }
+                HessianTask::Nodes {
+                    range,
+                    node_hess,
+                    vals,
+                    local,
+                } => self.node_hessians(y, obj_factor, lambda, mu, range, node_hess, vals, local),
+            });
+        }
+        // Blocks share entries (the node blocks, the dT row): the interval blocks are added
+        // to the node blocks here, in interval order.
+        if per > 0 {
+            let blocks = self.interval_hess_map.chunks_exact(per);
+            for (map, vals) in blocks.zip(s.interval_vals.chunks_exact(per)) {
+                for (&gidx, &v) in map.iter().zip(vals) {
+                    values[gidx] += v;
+                }
+            }
+        }
+        self.scratch = s;
+        self.add_terminal_hessian(y, obj_factor, values);
+    }
+}
+
+impl Transcription {
+    /// The multipliers of the node model Hessians into `s.mu` (each node's sum over its
+    /// intervals, in interval order) and, for Hermite-Simpson, the midpoint gradients
+    /// `obj_factor grad psi(c) - sigma_k' J_c` into `s.mid_grad`.
+    fn node_multipliers(&self, y: &[f64], obj_factor: f64, lambda: &[f64], s: &mut Scratch) {
+        let (nx, nz, dt) = (self.nx, self.nz, y[self.n - 1]);
+        let (alpha_a, alpha_b) = self.end_weights();
+        let hs = self.scheme == Scheme::HermiteSimpson;
         s.mu.iter_mut().for_each(|v| *v = 0.0);
-        let model = self.problem.model.clone();
+        for k in 0..self.nodes - 1 {
+            let sigma = &lambda[k * nx..(k + 1) * nx];
+            for (end, alpha) in [(0usize, alpha_a), (1, alpha_b)] {
+                if alpha == 0.0 {
+                    continue;
+                }
+                for i in 0..nx {
+                    s.mu[(k + end) * nx + i] -= alpha * dt * sigma[i];
+                }
+            }
+            if hs {
+                // g(c) = -sigma'f(c) + w psi(c); gc = grad g(c); its state part enters mu.
+                let zc = &s.mid_z[k * nz..(k + 1) * nz];
+                let jc = &s.mid_jac[k * nx * nz..(k + 1) * nx * nz];
+                let gc = &mut s.mid_grad[k * nz..(k + 1) * nz];
+                self.cost_gradient(zc, gc);
+                gc.iter_mut().for_each(|g| *g *= obj_factor);
+                for i in 0..nx {
+                    add_scaled(gc, -sigma[i], &jc[i * nz..(i + 1) * nz]);
+                }
+                for i in 0..nx {
+                    s.mu[k * nx + i] += dt * dt / 12.0 * gc[i];
+                    s.mu[(k + 1) * nx + i] -= dt * dt / 12.0 * gc[i];
+                }
+            }
+        }
+    }
+
+    /// The Lagrangian Hessian blocks of intervals `range` on their entries, into `vals`
+    /// (`out = (mid_lam, mid_hess, vals)`, the parts for `range`); `mids` are the
+    /// midpoints and their gradients from [`Transcription::node_multipliers`].
+    #[allow(clippy::too_many_arguments)]
+    fn interval_hessians(
+        &self,
+        y: &[f64],
+        obj_factor: f64,
+        lambda: &[f64],
+        nodes: NodeValues<'_>,
+        mids: (&[f64], &[f64]),
+        range: Range<usize>,
+        out: (&mut [f64], &mut [f64], &mut [f64]),
+        s: &mut Local,
+    ) {
+        let (nx, nz, dt) = (self.nx, self.nz, y[self.n - 1]);
+        let w = 2 * nz + 1;
+        let (mid_z, mid_grad) = mids;
+        let (mid_lam, mid_hess, vals) = out;
+        let hs = self.scheme == Scheme::HermiteSimpson;
         if hs {
-            // Midpoint model Hessians of -sigma_k . f, all intervals at once.
-            for (m, l) in s.mid_lam.iter_mut().zip(&lambda[..(nodes - 1) * nx]) {
+            // Midpoint model Hessians of -sigma_k . f, the whole range at once.
+            let sigmas = &lambda[range.start * nx..range.end * nx];
+            for (m, l) in mid_lam.iter_mut().zip(sigmas) {
                 *m = -l;
             }
-            model.hessian_many(&s.mid_z, &s.mid_lam, &mut s.mid_hess);
+            let zs = &mid_z[range.start * nz..range.end * nz];
+            self.problem.model.hessian_many(zs, mid_lam, mid_hess);
         }
+        let (alpha_a, alpha_b) = self.end_weights();
         let per = self.interval_hess_entries.len();
-        for k in 0..nodes - 1 {
+        for k in range.clone() {
             let sigma = &lambda[k * nx..(k + 1) * nx];
             let (ja, jb) = (
-                &s.jac[k * nx * nz..(k + 1) * nx * nz],
-                &s.jac[(k + 1) * nx * nz..(k + 2) * nx * nz],
+                &nodes.jac[k * nx * nz..(k + 1) * nx * nz],
+                &nodes.jac[(k + 1) * nx * nz..(k + 2) * nx * nz],
             );
-            s.local_hess.iter_mut().for_each(|v| *v = 0.0);
+            s.hess.iter_mut().for_each(|v| *v = 0.0);
             let dt_row = (w - 1) * w;
             // d/dz (alpha (-sigma'f + w psi)) at both ends: the (z, dT) cross terms. Products
             // with the Jacobians go by rows (J' v = sum_i v_i J[i]), which vectorises.
@@ -1144,49 +1387,37 @@ impl Nlp for Transcription {
                 }
                 let z = &y[(k + end) * nz..(k + end + 1) * nz];
                 self.cost_gradient(z, &mut s.vz);
-                let row = &mut s.local_hess[dt_row + end * nz..dt_row + (end + 1) * nz];
+                let row = &mut s.hess[dt_row + end * nz..dt_row + (end + 1) * nz];
                 for (r, &g) in row.iter_mut().zip(&s.vz) {
                     *r += alpha * obj_factor * g;
                 }
                 for i in 0..nx {
                     add_scaled(row, -alpha * sigma[i], &jac[i * nz..(i + 1) * nz]);
                 }
-                for i in 0..nx {
-                    s.mu[(k + end) * nx + i] -= alpha * dt * sigma[i];
-                }
             }
             if hs {
-                // g(c) = -sigma'f(c) + w psi(c); gc = grad g(c); v = its state part.
-                let zc = &s.mid_z[k * nz..(k + 1) * nz];
-                let jc = &s.mid_jac[k * nx * nz..(k + 1) * nx * nz];
-                self.cost_gradient(zc, &mut s.vz);
-                s.vz.iter_mut().for_each(|g| *g *= obj_factor);
-                for i in 0..nx {
-                    add_scaled(&mut s.vz, -sigma[i], &jc[i * nz..(i + 1) * nz]);
-                }
-                let v = &s.vz[..nx];
-                for i in 0..nx {
-                    s.mu[k * nx + i] += dt * dt / 12.0 * v[i];
-                    s.mu[(k + 1) * nx + i] -= dt * dt / 12.0 * v[i];
-                }
-                let (row_a, row_b) = s.local_hess[dt_row..dt_row + 2 * nz].split_at_mut(nz);
+                // gc = grad g(c), g(c) = -sigma'f(c) + w psi(c); v = its state part.
+                let gc = &mid_grad[k * nz..(k + 1) * nz];
+                let v = &gc[..nx];
+                let (row_a, row_b) = s.hess[dt_row..dt_row + 2 * nz].split_at_mut(nz);
                 for i in 0..nx {
                     let a = dt / 12.0 * v[i];
                     add_scaled(row_a, a, &ja[i * nz..(i + 1) * nz]);
                     add_scaled(row_b, -a, &jb[i * nz..(i + 1) * nz]);
                 }
                 // (4/6)(e_dT grad G' + grad G e_dT'), grad G = C' gc.
-                pullback(nx, nz, &s.f, &s.jac, k, dt, &s.vz, &mut s.vw);
+                pullback(nx, nz, nodes.f, nodes.jac, k, dt, gc, &mut s.vw);
                 for l in 0..w - 1 {
-                    s.local_hess[dt_row + l] += 4.0 / 6.0 * s.vw[l];
+                    s.hess[dt_row + l] += 4.0 / 6.0 * s.vw[l];
                 }
-                s.local_hess[dt_row + w - 1] += 2.0 * 4.0 / 6.0 * s.vw[w - 1];
+                s.hess[dt_row + w - 1] += 2.0 * 4.0 / 6.0 * s.vw[w - 1];
                 // (4 dT/6) C' H_g(c) C, H_g(c) = H(-sigma'f)(c) + w 2 diag(Q, R).
-                s.hz.copy_from_slice(&s.mid_hess[k * nz * nz..(k + 1) * nz * nz]);
+                let at = k - range.start;
+                s.hz.copy_from_slice(&mid_hess[at * nz * nz..(at + 1) * nz * nz]);
                 for i in 0..nz {
                     s.hz[i * nz + i] += obj_factor * 2.0 * self.cost_weight(i);
                 }
-                let zc = &s.mid_z[k * nz..(k + 1) * nz];
+                let zc = &mid_z[k * nz..(k + 1) * nz];
                 self.problem
                     .terms
                     .add_running_hessian(zc, obj_factor, &mut s.hz);
@@ -1194,15 +1425,14 @@ impl Nlp for Transcription {
                 // structural entries (a row of C is dense over the interval for a state, two
                 // halves for an input), then the lower triangle's row a gathers
                 // C[q][a] T[q][..=a] over the non-zeros of C's column a.
-                let mut c = std::mem::take(&mut s.c);
-                self.fill_c(&s, k, dt, &mut c);
+                self.fill_c(nodes, k, dt, &mut s.c);
                 let scale = 4.0 / 6.0 * dt;
                 s.hc.iter_mut().for_each(|v| *v = 0.0);
                 for &(q, r) in &self.hg_entries {
                     let h = scale * s.hz[q * nz + r];
                     let tq = &mut s.hc[q * w..(q + 1) * w];
                     if r < nx {
-                        for (t, &cr) in tq.iter_mut().zip(&c[r * w..(r + 1) * w]) {
+                        for (t, &cr) in tq.iter_mut().zip(&s.c[r * w..(r + 1) * w]) {
                             *t += h * cr;
                         }
                     } else {
@@ -1211,31 +1441,51 @@ impl Nlp for Transcription {
                     }
                 }
                 for a in 0..w {
-                    let row = &mut s.local_hess[a * w..a * w + a + 1];
+                    let row = &mut s.hess[a * w..a * w + a + 1];
                     for &q in &self.c_cols[a] {
-                        let cqa = c[q * w + a];
+                        let cqa = s.c[q * w + a];
                         for (v, &t) in row.iter_mut().zip(&s.hc[q * w..q * w + a + 1]) {
                             *v += cqa * t;
                         }
                     }
                 }
-                s.c = c;
             }
-            let map = &self.interval_hess_map[k * per..(k + 1) * per];
-            for (&gidx, &(i, j)) in map.iter().zip(&self.interval_hess_entries) {
-                values[gidx] += s.local_hess[i * w + j];
+            let at = k - range.start;
+            let out = &mut vals[at * per..(at + 1) * per];
+            for (v, &e) in out.iter_mut().zip(&self.interval_hess_offsets) {
+                *v = s.hess[e];
             }
         }
-        // Node blocks: model Hessians with the accumulated multipliers, the cost, obstacles.
+    }
+
+    /// The Lagrangian Hessian blocks of nodes `range` on their entries, into `vals`:
+    /// the model Hessians with the accumulated multipliers `mu` (into `node_hess`, the
+    /// part for `range`), the cost, obstacles and path constraints.
+    #[allow(clippy::too_many_arguments)]
+    fn node_hessians(
+        &self,
+        y: &[f64],
+        obj_factor: f64,
+        lambda: &[f64],
+        mu: &[f64],
+        range: Range<usize>,
+        node_hess: &mut [f64],
+        vals: &mut [f64],
+        s: &mut Local,
+    ) {
+        let (nx, nz, dt) = (self.nx, self.nz, y[self.n - 1]);
+        let model = self.problem.model.as_ref();
+        let zs = &y[range.start * nz..range.end * nz];
+        model.hessian_many(zs, &mu[range.start * nx..range.end * nx], node_hess);
         let per_node = self.node_hess_entries.len();
         // Without a planar position there are no obstacles (validated).
         let [(ix, sx), (iy, sy)] = model.planar_position().unwrap_or([(0, 0.0); 2]);
         let no = self.problem.obstacles.len();
         let r0 = self.obstacle_row0();
         let (hr0, nh) = (self.path_row0(), self.problem.terms.path_rows());
-        model.hessian_many(&y[..nodes * nz], &s.mu, &mut s.node_hess);
-        for k in 0..nodes {
-            s.hz.copy_from_slice(&s.node_hess[k * nz * nz..(k + 1) * nz * nz]);
+        for k in range.clone() {
+            let at = k - range.start;
+            s.hz.copy_from_slice(&node_hess[at * nz * nz..(at + 1) * nz * nz]);
             let wk = obj_factor * dt * self.node_weight(k) * 2.0;
             for i in 0..nz {
                 s.hz[i * nz + i] += wk * self.cost_weight(i);
@@ -1249,33 +1499,86 @@ impl Nlp for Transcription {
             let terms = &self.problem.terms;
             terms.add_running_hessian(z, wk / 2.0, &mut s.hz);
             terms.add_path_hessian(z, &lambda[hr0 + k * nh..hr0 + (k + 1) * nh], &mut s.hz);
-            let map = &self.node_hess_map[k * per_node..(k + 1) * per_node];
-            for (&gidx, &(i, j)) in map.iter().zip(&self.node_hess_entries) {
-                values[gidx] += s.hz[i * nz + j];
+            let out = &mut vals[at * per_node..(at + 1) * per_node];
+            for (v, &e) in out.iter_mut().zip(&self.node_hess_offsets) {
+                *v = s.hz[e];
             }
         }
-        self.scratch = s;
-        self.add_terminal_hessian(y, obj_factor, values);
     }
-}
+    /// Interval `k`'s Euler or trapezoidal defect Jacobian on its structural entries, into
+    /// `out`, through the dense local block `d` (`nx x W`): `(-I | I | 0)` minus the
+    /// quadrature of the node Jacobians, and the dT column.
+    fn explicit_defect_values(
+        &self,
+        y: &[f64],
+        k: usize,
+        nodes: NodeValues<'_>,
+        d: &mut [f64],
+        out: &mut [f64],
+    ) {
+        let (nx, nz, dt) = (self.nx, self.nz, y[self.n - 1]);
+        let w = 2 * nz + 1;
+        let (b, r) = (nx * nz, nx);
+        let (ja, jb) = (
+            &nodes.jac[k * b..(k + 1) * b],
+            &nodes.jac[(k + 1) * b..(k + 2) * b],
+        );
+        let (fa, fb) = (
+            &nodes.f[k * r..(k + 1) * r],
+            &nodes.f[(k + 1) * r..(k + 2) * r],
+        );
+        d.iter_mut().for_each(|v| *v = 0.0);
+        for i in 0..nx {
+            let r = &mut d[i * w..(i + 1) * w];
+            r[i] = -1.0;
+            r[nz + i] = 1.0;
+            if self.scheme == Scheme::Euler {
+                for j in 0..nz {
+                    r[j] -= dt * ja[i * nz + j];
+                }
+                r[w - 1] = -fa[i];
+            } else {
+                for j in 0..nz {
+                    r[j] -= dt / 2.0 * ja[i * nz + j];
+                    r[nz + j] -= dt / 2.0 * jb[i * nz + j];
+                }
+                r[w - 1] = -(fa[i] + fb[i]) / 2.0;
+            }
+        }
+        for (v, &e) in out.iter_mut().zip(&self.defect_offsets) {
+            *v = d[e];
+        }
+    }
 
-impl Transcription {
     /// Interval `k`'s Hermite-Simpson defect Jacobian on its structural entries, into
-    /// `out`, through the dense local block `d` (`nx x W`, see `Scratch::local_jac`):
-    /// `(-I | I | 0)`, `-dT/6 (J_k | J_{k+1} | 0)` and the dT column, and `-(4 dT/6) J_c C`
-    /// through the midpoint. `C` is used in its block form,
+    /// `out`, through the dense local block `d` (`nx x W`): `(-I | I | 0)`,
+    /// `-dT/6 (J_k | J_{k+1} | 0)` and the dT column, and `-(4 dT/6) J_c C` through the
+    /// midpoint, whose `f` and Jacobian are `mid`. `C` is used in its block form,
     /// `C = (E/2 + dT/8 J_k | E/2 - dT/8 J_{k+1} | (f_k - f_{k+1})/8)` with the `J` and `f`
     /// terms in the state rows only, so `J_c C` needs the products of `J_c`'s structural
     /// state columns with the node Jacobians' rows, each over that row's span of
     /// structural columns.
-    fn hermite_simpson_defect_values(&self, k: usize, dt: f64, d: &mut [f64], out: &mut [f64]) {
-        let (nx, nz, s) = (self.nx, self.nz, &self.scratch);
+    fn hermite_simpson_defect_values(
+        &self,
+        y: &[f64],
+        k: usize,
+        nodes: NodeValues<'_>,
+        mid: NodeValues<'_>,
+        d: &mut [f64],
+        out: &mut [f64],
+    ) {
+        let (nx, nz, dt) = (self.nx, self.nz, y[self.n - 1]);
         let w = 2 * nz + 1;
         let (b, r) = (nx * nz, nx);
-        let (ja, jb) = (&s.jac[k * b..(k + 1) * b], &s.jac[(k + 1) * b..(k + 2) * b]);
-        let jc = &s.mid_jac[k * b..(k + 1) * b];
-        let (fa, fb) = (&s.f[k * r..(k + 1) * r], &s.f[(k + 1) * r..(k + 2) * r]);
-        let fc = &s.mid_f[k * r..(k + 1) * r];
+        let (ja, jb) = (
+            &nodes.jac[k * b..(k + 1) * b],
+            &nodes.jac[(k + 1) * b..(k + 2) * b],
+        );
+        let (fa, fb) = (
+            &nodes.f[k * r..(k + 1) * r],
+            &nodes.f[(k + 1) * r..(k + 2) * r],
+        );
+        let (fc, jc) = (mid.f, mid.jac);
         let scale = 4.0 / 6.0 * dt;
         for i in 0..nx {
             let row = &mut d[i * w..(i + 1) * w];
@@ -1307,8 +1610,8 @@ impl Transcription {
             }
             row[w - 1] -= scale / 8.0 * jc[i * nz + q] * (fa[q] - fb[q]);
         }
-        for (v, &(i, l)) in out.iter_mut().zip(&self.defect_entries) {
-            *v = d[i * w + l];
+        for (v, &e) in out.iter_mut().zip(&self.defect_offsets) {
+            *v = d[e];
         }
     }
 
@@ -1316,12 +1619,12 @@ impl Transcription {
     /// (`nz` rows of `W`), into `c`, from the node values in `s`: a state row is
     /// `(e_i/2 + dT/8 J_k[i] | e_i/2 - dT/8 J_{k+1}[i] | (f_k[i] - f_{k+1}[i])/8)`, an
     /// input row `(e_i/2 | e_i/2 | 0)`.
-    fn fill_c(&self, s: &Scratch, k: usize, dt: f64, c: &mut [f64]) {
+    fn fill_c(&self, nodes: NodeValues<'_>, k: usize, dt: f64, c: &mut [f64]) {
         let (nx, nz) = (self.nx, self.nz);
         let w = 2 * nz + 1;
         let (ja, jb) = (
-            &s.jac[k * nx * nz..(k + 1) * nx * nz],
-            &s.jac[(k + 1) * nx * nz..(k + 2) * nx * nz],
+            &nodes.jac[k * nx * nz..(k + 1) * nx * nz],
+            &nodes.jac[(k + 1) * nx * nz..(k + 2) * nx * nz],
         );
         c.iter_mut().for_each(|v| *v = 0.0);
         for i in 0..nz {
@@ -1331,7 +1634,7 @@ impl Transcription {
                     row[j] = dt / 8.0 * ja[i * nz + j];
                     row[nz + j] = -dt / 8.0 * jb[i * nz + j];
                 }
-                row[w - 1] = (s.f[k * nx + i] - s.f[(k + 1) * nx + i]) / 8.0;
+                row[w - 1] = (nodes.f[k * nx + i] - nodes.f[(k + 1) * nx + i]) / 8.0;
             }
             row[i] += 0.5;
             row[nz + i] += 0.5;
