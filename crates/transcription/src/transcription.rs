@@ -830,19 +830,19 @@ impl Transcription {
         let (nx, nz) = (self.nx, self.nz);
         let model = self.problem.model.as_ref();
         let s = &mut self.scratch;
-        let ranges = &self.node_tasks;
-        let fs = pieces(&mut s.f, ranges, nx);
+        let zs = &y[..self.nodes * nz];
         if with_jac {
+            let ranges = &self.node_tasks;
+            let fs = pieces(&mut s.f, ranges, nx);
             let jacs = pieces(&mut s.jac, ranges, nx * nz);
             let tasks: Vec<_> = ranges.iter().zip(fs).zip(jacs).collect();
             parallel::run(tasks, |((r, f), jac)| {
-                model.jacobian_many(&y[r.start * nz..r.end * nz], f, jac)
+                model.jacobian_many(&zs[r.start * nz..r.end * nz], f, jac)
             });
         } else {
-            let tasks: Vec<_> = ranges.iter().zip(fs).collect();
-            parallel::run(tasks, |(r, f)| {
-                model.f_many(&y[r.start * nz..r.end * nz], f)
-            });
+            // Values alone are cheap (all nodes of the ballbot in a few microseconds): one
+            // call, on this thread.
+            model.f_many(zs, &mut s.f);
         }
         s.nodes_at.record(y, need);
     }
@@ -860,14 +860,19 @@ impl Transcription {
             f: &s.f,
             jac: &s.jac,
         };
-        let ranges = &self.interval_tasks;
-        let zs = pieces(&mut s.mid_z, ranges, nz);
-        let fs = pieces(&mut s.mid_f, ranges, nx);
-        let jacs = pieces(&mut s.mid_jac, ranges, nx * nz);
-        let tasks: Vec<_> = ranges.iter().zip(zs).zip(fs).zip(jacs).collect();
-        parallel::run(tasks, |(((r, z), f), jac)| {
-            self.midpoints(y, nodes, r.clone(), z, f, with_jac.then_some(jac))
-        });
+        if with_jac {
+            let ranges = &self.interval_tasks;
+            let zs = pieces(&mut s.mid_z, ranges, nz);
+            let fs = pieces(&mut s.mid_f, ranges, nx);
+            let jacs = pieces(&mut s.mid_jac, ranges, nx * nz);
+            let tasks: Vec<_> = ranges.iter().zip(zs).zip(fs).zip(jacs).collect();
+            parallel::run(tasks, |(((r, z), f), jac)| {
+                self.midpoints(y, nodes, r.clone(), z, f, Some(jac))
+            });
+        } else {
+            let all = 0..self.nodes - 1;
+            self.midpoints(y, nodes, all, &mut s.mid_z, &mut s.mid_f, None);
+        }
         s.mid_at.record(y, need);
         self.scratch = s;
     }
