@@ -16,14 +16,14 @@ use std::ops::Range;
 use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, OnceLock, PoisonError};
 
-/// Points (nodes or intervals) per task: a multiple of the model tapes' 16 lanes, small
-/// enough that two threads share the work of N = 100 evenly (measured: 16 and 32 points
-/// per task give the same Jacobian and Hessian times at N = 100 and 200; 48 is slower).
+/// Points (nodes or intervals) per task: a multiple of the model tapes' 16 lanes. Measured
+/// on the 2-core development machine (ballbot, N = 100 and 200, every scheme): 16, 32 and
+/// 48 points per task time the same within the noise; 32 keeps 3 to 6 tasks at those N.
 pub(crate) const TASK_POINTS: usize = 32;
 
 /// The fewest nodes at which the evaluations are split into tasks. Below it a call is one
-/// task on the calling thread (measured at N = 25 and 50: handing work to a helper costs
-/// more than it saves).
+/// task on the calling thread: split at N = 50 (tasks of 12 points) the ballbot's
+/// evaluations took 5-13 % longer.
 pub(crate) const PARALLEL_MIN_NODES: usize = 64;
 
 /// The ranges `0..count` is split into: one range below [`PARALLEL_MIN_NODES`] nodes, else
