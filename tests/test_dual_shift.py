@@ -112,3 +112,33 @@ def test_shifted_duals_take_no_more_iterations_than_node_by_node(t, push):
         assert s.success and passes(s) == "R" and kkt_residual(s) < 1e-5
     assert sol.objective == pytest.approx(unshifted.objective, rel=1e-8)
     assert sol.iterations <= unshifted.iterations
+
+
+def test_regridding_keeps_the_multipliers_of_nodes_that_stay(solved):
+    from rusttraj.dual_shift import regrid_duals, same_kinds
+
+    sol, tr, duals, rows, variables = solved
+    finer = sol.problem.transcribe(sol.scheme, 2 * NODES - 1)
+    new_rows = grid_layout(finer.row_names(), 2 * NODES - 1)
+    new_vars = grid_layout(finer.variable_names(), 2 * NODES - 1)
+    assert same_kinds(rows, new_rows) and same_kinds(variables, new_vars)
+    same = regrid_duals(duals, (rows, rows), (variables, variables))
+    np.testing.assert_array_equal(same.multipliers, duals.multipliers)
+    fine = regrid_duals(duals, (rows, new_rows), (variables, new_vars))
+    assert fine.working_set is None
+    nz = sol.nx + sol.nu
+    for z, new_z in zip(duals.bound_multipliers, fine.bound_multipliers, strict=True):
+        # Every other new node is an old one; the ones between take the neighbours' mean.
+        grid, new_grid = z[:-1].reshape(NODES, nz), new_z[:-1].reshape(2 * NODES - 1, nz)
+        np.testing.assert_array_equal(new_grid[::2], grid)
+        np.testing.assert_allclose(new_grid[1::2], 0.5 * (grid[:-1] + grid[1:]), rtol=1e-15)
+        assert new_z[-1] == z[-1]  # dT, off the grid
+    # The obstacle rows' lane: node k of the finer grid at old node k / 2.
+    lane = rows.lane_names.index("obstacle 0, node")
+    old_obs = duals.multipliers[rows.table[lane]]
+    new_obs = fine.multipliers[new_rows.table[lane]]
+    np.testing.assert_array_equal(new_obs[::2], old_obs)
+    # Another kind of rows (a second obstacle) cannot be mapped.
+    two = sol.problem.replace(obstacles=[*sol.problem.obstacles, (0.0, 0.0, 0.1)])
+    other = grid_layout(two.transcribe(sol.scheme, NODES).row_names(), NODES)
+    assert not same_kinds(rows, other)

@@ -157,7 +157,9 @@ def test_regrid_across_nodes_and_schemes(one_obstacle):
         np.testing.assert_allclose(grid[:, src.nx :], us, rtol=0, atol=1e-14)
         assert y[-1] == pytest.approx(src.T / (nodes - 1), rel=1e-14)
         sol = rt.solve(src.problem, scheme=scheme, nodes=nodes, init=src)
-        assert sol.success and sol.warm_start == "primal"
+        # IPOPT's multipliers are re-gridded with the point within a scheme, not across.
+        assert sol.success
+        assert sol.warm_start == ("primal_dual" if scheme == src.scheme else "primal")
         assert "re-gridded from hermite_simpson, N = 50" in sol.warm_start_note
         assert passes(sol) == "R" and kkt_residual(sol) < 1e-5
     # the states in between nodes follow the Hermite cubic, not a straight line
@@ -166,6 +168,29 @@ def test_regrid_across_nodes_and_schemes(one_obstacle):
     assert np.max(np.abs(mid[:, : src.nx] - chords)) > 1e-6
     with pytest.raises(ValueError, match="model"):
         rt.solve(rt.tasks.quadrotor(), nodes=NODES, init=src)
+
+
+@pytest.mark.parametrize(
+    ("task", "nodes"), [("one_obstacle", (25, 50)), ("two_obstacles", (100, 50))]
+)
+def test_regridded_multipliers_take_fewer_ipopt_iterations_than_the_point_alone(task, nodes):
+    problem = rt.tasks.ballbot(task)
+    old, new = nodes
+    src = rt.solve(problem, nodes=old)
+    with_duals = rt.solve(problem, nodes=new, init=src)
+    primal_only = copy.copy(src)
+    primal_only.multipliers = None
+    alone = rt.solve(problem, nodes=new, init=primal_only)
+    assert with_duals.warm_start == "primal_dual" and alone.warm_start == "primal"
+    for s in (with_duals, alone):
+        assert s.success and passes(s) == passes(src) and kkt_residual(s) < 1e-5
+    assert with_duals.objective == pytest.approx(alone.objective, rel=1e-7)
+    # Loose, not pinned (counts vary with CPU and MUMPS): measured 4 against 12
+    # (one_obstacle, 25 -> 50 nodes) and 7 against 17 (two_obstacles, 100 -> 50).
+    assert with_duals.iterations < alone.iterations
+    # The SQP re-grids the point only.
+    sqp = rt.solve(problem, nodes=old, solver="sqp")
+    assert rt.solve(problem, nodes=new, solver="sqp", init=sqp).warm_start == "primal"
 
 
 def test_solution_round_trip_keeps_warm_start_fields(one_obstacle):

@@ -35,18 +35,24 @@ class GridLayout:
     """Per entry, whether its lane runs over intervals rather than nodes."""
     table: np.ndarray
     """`table[lane, i]`: the entry of `lane` at node or interval `i` (-1 if none)."""
+    lane_names: tuple[str, ...]
+    """Per lane, its entries' name without the index ("obstacle 0, node", ...)."""
+    off_grid: dict[str, int]
+    """The entries on no node or interval (e.g. dT), by name."""
 
 
 def grid_layout(names: list[str], nodes: int) -> GridLayout:
     """The layout of entries named `names` (a transcription's `row_names()` or
     `variable_names()`) on `nodes` nodes."""
     lanes: dict[str, int] = {}
+    off_grid: dict[str, int] = {}
     lane = np.full(len(names), -1, dtype=np.int64)
     index = np.full(len(names), -1, dtype=np.int64)
     on_interval = np.zeros(len(names), dtype=bool)
     for e, name in enumerate(names):
         found = _WHERE.search(name)
         if found is None:
+            off_grid[name] = e
             continue
         key = name[: found.start()] + found.group(1) + name[found.end() :]
         lane[e] = lanes.setdefault(key, len(lanes))
@@ -55,7 +61,7 @@ def grid_layout(names: list[str], nodes: int) -> GridLayout:
     table = np.full((len(lanes), nodes), -1, dtype=np.int64)
     placed = lane >= 0
     table[lane[placed], index[placed]] = np.nonzero(placed)[0]
-    return GridLayout(lane, index, on_interval, table)
+    return GridLayout(lane, index, on_interval, table, tuple(lanes), off_grid)
 
 
 def _sources(
@@ -125,3 +131,51 @@ def shift_duals(
         on_rows, on_vars = (np.asarray(a) for a in duals.working_set)
         working = (_nearer(on_rows, row_src), _nearer(on_vars, var_src))
     return Duals(_moved(np.asarray(duals.multipliers), row_src), (z_lo, z_hi), working)
+
+
+def same_kinds(old: GridLayout, new: GridLayout) -> bool:
+    """Whether two layouts (of one model and scheme, on any numbers of nodes) have the same
+    lanes and the same entries off the grid, so that `regrid_duals` can map one onto the
+    other."""
+    return old.lane_names == new.lane_names and old.off_grid.keys() == new.off_grid.keys()
+
+
+def _regridded(values: np.ndarray, old: GridLayout, new: GridLayout) -> np.ndarray:
+    """`values` of the entries of `old` at the entries of `new` (`same_kinds`), over the
+    same duration: each new entry takes its lane's old values interpolated linearly at
+    its node's (or its interval middle's) place on the old grid, the nearest old entry of
+    its lane where only one neighbour has one (a lane on the last node only), and an
+    entry off the grid the same-named one's."""
+    old_n, new_n = old.table.shape[1], new.table.shape[1]
+    out = np.zeros(new.lane.size)
+    for name, e in new.off_grid.items():
+        out[e] = values[old.off_grid[name]]
+    placed = np.nonzero(new.lane >= 0)[0]
+    idx, inter = new.index[placed], new.on_interval[placed]
+    r = (old_n - 1) / (new_n - 1)
+    pos = np.where(
+        inter,
+        np.clip((idx + 0.5) * r - 0.5, 0.0, old_n - 2),
+        np.clip(idx * r, 0.0, old_n - 1),
+    )
+    pos = _snapped(pos)
+    a = pos.astype(np.int64)  # positions are >= 0: truncation is the floor
+    w = pos - a
+    lanes = new.lane[placed]  # the same lane numbers in both (same_kinds)
+    ra = old.table[lanes, a]
+    rb = old.table[lanes, np.minimum(a + 1, old_n - 1)]
+    ra, rb = np.where(ra >= 0, ra, rb), np.where(rb >= 0, rb, ra)
+    w = np.where(ra == rb, 0.0, w)
+    ok = ra >= 0
+    out[placed[ok]] = (1.0 - w[ok]) * values[ra[ok]] + w[ok] * values[rb[ok]]
+    return out
+
+
+def regrid_duals(
+    duals: Duals, rows: tuple[GridLayout, GridLayout], variables: tuple[GridLayout, GridLayout]
+) -> Duals:
+    """`duals` of a solve on another number of nodes (`rows` and `variables`: the old and
+    the new layouts, `same_kinds`) on the new nodes, over the same duration
+    (`_regridded`); without a working set."""
+    z_lo, z_hi = (_regridded(np.asarray(z), *variables) for z in duals.bound_multipliers)
+    return Duals(_regridded(np.asarray(duals.multipliers), *rows), (z_lo, z_hi), None)

@@ -35,7 +35,8 @@ def solve(
     (dT included) is the starting point; with another scheme or number of nodes it is
     re-gridded through its own interpolant (`Solution.regrid`). IPOPT also starts from its
     multipliers (a primal-dual warm start, see `ipopt.warm_start_options`) when the NLP's
-    structure matches: same model, scheme, nodes and constraint rows, solved by IPOPT.
+    structure matches: same model, scheme, nodes and constraint rows, solved by IPOPT,
+    and from its multipliers re-gridded with the point on other nodes of the same scheme.
     Otherwise the start is primal only, and the result's `warm_start_note` says why.
     `max_iter` defaults to 3000 for IPOPT and 1000 major iterations for the SQP; `options`
     are passed to the solver (numbers are converted to the type IPOPT expects); `tol` and
@@ -198,14 +199,35 @@ def _warm_start(
         )
     if (init.scheme, init.nodes) != (tr.scheme, tr.nodes):
         y0 = init.regrid(tr.nodes)
-        return (
-            y0,
-            None,
-            (
-                f"re-gridded from {init.scheme}, N = {init.nodes} through its interpolant; "
-                "primal only (the multipliers belong to another NLP structure)"
-            ),
-        )
+        duals, why = _regridded_duals(init, tr, solver)
+        where = f"re-gridded from {init.scheme}, N = {init.nodes} through its interpolant"
+        return y0, duals, f"{where}; {why}"
     y0 = np.asarray(init.y, dtype=np.float64)
     duals, note = warm_duals(init, tr, solver)
     return y0, duals, note
+
+
+def _regridded_duals(init: Solution, tr: Any, solver: str) -> tuple[Duals | None, str]:
+    """IPOPT's multipliers of `init` (same scheme, another number of nodes) moved onto the
+    nodes of `tr` by `dual_shift.regrid_duals`, or None and why not. An IPOPT solve takes
+    2 to 4 times fewer iterations from them than from the re-gridded point alone
+    (docs/replanning.md); the SQP does not re-grid them: from its point alone it needs
+    3 iterations, and fewer again than from interpolated multipliers and their working set."""
+    from .dual_shift import grid_layout, regrid_duals, same_kinds
+
+    if solver != "ipopt" or init.solver != "ipopt":
+        return None, "primal only (only IPOPT's multipliers are re-gridded)"
+    if init.scheme != tr.scheme:
+        return None, "primal only (the multipliers belong to another scheme's rows)"
+    old = init.transcription
+    duals, note = warm_duals(init, old, solver)
+    if duals is None:
+        return None, note
+    rows = (grid_layout(old.row_names(), init.nodes), grid_layout(tr.row_names(), tr.nodes))
+    variables = (
+        grid_layout(old.variable_names(), init.nodes),
+        grid_layout(tr.variable_names(), tr.nodes),
+    )
+    if not (same_kinds(*rows) and same_kinds(*variables)):
+        return None, "primal only (the constraint rows differ in kind from the previous NLP's)"
+    return regrid_duals(duals, rows, variables), "point and multipliers"
