@@ -86,7 +86,14 @@ const RESTORATION_MULTIPLIER_LIMIT: f64 = 1e4;
 const DEGENERACY_SCREEN_ITERATIONS: usize = 40;
 /// Weight `zeta` of the proximal term `zeta/2 |d|^2` of the restoration QP: it bounds the
 /// step where the linearisation is degenerate (1 gave steps too short to restore
-/// one_obstacle from zero).
+/// one_obstacle from zero). A phase started by huge multipliers of a feasible QP starts
+/// from the smaller of this and the weight the previous phase ended with: it returns to
+/// the same nearly degenerate linearisation, whose reach the previous phase has measured.
+/// On two_obstacles_bounds from the linear guess (N = 100) that took 23 -> 14 iterations
+/// (Hermite-Simpson) and 18 -> 14 (trapezoidal) at 0.57 and 0.75 of the CPU time; the
+/// quadrotor from zero and one_obstacle from zero at N = 60-180 kept their iterations or
+/// lost up to 5. Carrying the weight over into phases started by infeasible QPs as well
+/// changed the quadrotor's path from zero (N = 50: 1.7 times the CPU time).
 const RESTORATION_PROXIMAL: f64 = 1e-2;
 /// Factor by which `zeta` changes between restoration steps (Levenberg-Marquardt style):
 /// down after a full step whose actual reduction of the violation reaches
@@ -243,6 +250,9 @@ struct Run<'a, N: Nlp + ?Sized> {
     deadline: Option<Instant>,
     /// The restoration phase, while it lasts.
     restoration: Option<Restoration>,
+    /// The proximal weight the last restoration phase ended with (see
+    /// [`RESTORATION_PROXIMAL`]).
+    restoration_zeta: f64,
     iterations: usize,
     /// Consecutive stalled steps and the violation when they began.
     stalled_iterations: usize,
@@ -379,6 +389,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             trust: TrustRegion::new(trust_region::RADIUS_INIT),
             deadline: None,
             restoration: None,
+            restoration_zeta: RESTORATION_PROXIMAL,
             iterations: 0,
             stalled_iterations: 0,
             stall_theta: f64::INFINITY,
@@ -585,9 +596,14 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             Globalization::TrustRegion => self.reset_trust_region(),
             Globalization::Funnel | Globalization::Merit => {}
         }
+        let zeta = if objective_weight > 0.0 {
+            self.restoration_zeta.min(RESTORATION_PROXIMAL)
+        } else {
+            RESTORATION_PROXIMAL
+        };
         self.restoration = Some(Restoration {
             theta_entry: self.theta,
-            zeta: RESTORATION_PROXIMAL,
+            zeta,
             objective_weight,
         });
         self.stalled_iterations = 0;
@@ -712,7 +728,9 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
     /// multipliers restart from zero (those from before the phase belong to QPs that were
     /// infeasible or nearly so).
     fn leave_restoration(&mut self) {
-        self.restoration = None;
+        if let Some(phase) = self.restoration.take() {
+            self.restoration_zeta = phase.zeta;
+        }
         self.stalled_iterations = 0;
         self.stall_theta = self.theta;
         self.funnel.accept(StepKind::Violation, self.theta);
