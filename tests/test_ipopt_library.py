@@ -124,6 +124,9 @@ def test_check_returns_options_in_ipopts_types():
 def test_a_repeated_option_set_is_not_checked_again(monkeypatch):
     from rusttraj import ipopt
 
+    # Start from empty caches: other tests check settings in the same process.
+    monkeypatch.setattr(ipopt, "_ACCEPTED", {})
+    monkeypatch.setattr(ipopt, "_ACCEPTED_SETS", {})
     path = library_path(default_library())
     options = {"max_cpu_time": 20, "max_soc": 4.0, "mu_init": 1e-3, "sb": "yes"}
     first = ipopt.checked_options(options, path)
