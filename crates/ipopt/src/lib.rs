@@ -453,9 +453,9 @@ unsafe extern "C" fn intermediate(
 
 /// What an IPOPT problem was created with: IPOPT's C interface copies the variable and
 /// constraint bounds into the problem at creation, and keeps the options set on it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug)]
 struct Setup {
-    /// Variable bounds, then constraint bounds, in IPOPT's infinity.
+    /// Variable bounds and constraint bounds, infinite ones as IPOPT's infinity.
     x_lo: Vec<f64>,
     x_hi: Vec<f64>,
     g_lo: Vec<f64>,
