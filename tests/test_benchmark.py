@@ -1,7 +1,6 @@
 """Benchmark studies: the quick preset end to end, resuming, spec errors, report errors,
 the Dask scheduler and the CasADi peer comparison."""
 
-import os
 import re
 import sqlite3
 import textwrap
@@ -274,17 +273,3 @@ def test_other_optima_are_known_per_task_not_per_model():
     assert not _other_optimum(row | {"objective": 54.06})
     assert not _other_optimum(row | {"nodes": 20})
     assert not _other_optimum(row | {"task": "user_tasks:point_mass"})
-
-
-def test_workers_take_their_share_of_threads_unless_the_user_set_it(monkeypatch):
-    """Bench workers evaluate their NLPs on the thread count they are given, unless
-    RAYON_NUM_THREADS is set: then the user's value stands."""
-    from rusttraj.benchmark import worker
-
-    monkeypatch.setattr(worker.signal, "signal", lambda *args: None)
-    monkeypatch.delenv("RAYON_NUM_THREADS", raising=False)
-    worker.init_worker(None, None, 1)
-    assert os.environ["RAYON_NUM_THREADS"] == "1"
-    monkeypatch.setenv("RAYON_NUM_THREADS", "3")
-    worker.init_worker(None, None, 1)
-    assert os.environ["RAYON_NUM_THREADS"] == "3"

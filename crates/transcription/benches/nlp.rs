@@ -5,7 +5,7 @@
 //! whose node and midpoint evaluations it reuses). `setup` is timed at N = 100 only.
 //! Run: `cargo bench -p rusttraj-transcription --bench nlp`; one size, e.g.
 //! `cargo bench -p rusttraj-transcription --bench nlp -- '^(jacobian|hessian).*N100'`.
-//! The node evaluations use as many threads as `RAYON_NUM_THREADS` (default: every core).
+//! The node evaluations use as many threads as `RAYON_NUM_THREADS` asks for (default one).
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use rusttraj_dynamics::Ballbot;

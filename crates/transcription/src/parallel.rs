@@ -6,10 +6,14 @@
 //! number of threads. Anything that sums over tasks is summed by the caller afterwards,
 //! in a fixed order.
 //!
-//! Threads: `RAYON_NUM_THREADS` if set (read once, at the first parallel evaluation),
-//! else one per core; `RAYON_NUM_THREADS=1` evaluates everything on the calling thread. A
-//! caller that already runs on a rayon pool's thread shares that pool instead. A process
-//! forked after the helpers started evaluates serially (the helpers are not copied).
+//! Threads: one, the calling thread, unless `RAYON_NUM_THREADS` asks for more (read once,
+//! at the first evaluation that has more than one task). More threads pay where
+//! evaluations follow each other closely; in a solve, the solver's own work between two
+//! callbacks lets the helpers fall asleep, and on the 2-core development machine (a
+//! virtual machine) a sleeping core took about 1.8 ms to wake, longer than a callback,
+//! so solves gained nothing. A caller that already runs on a rayon pool's thread shares
+//! that pool instead. A process forked after the helpers started evaluates serially (the
+//! helpers are not copied).
 
 use std::any::Any;
 use std::ops::Range;
@@ -74,13 +78,13 @@ struct Helpers {
 static HELPERS: OnceLock<Helpers> = OnceLock::new();
 
 /// Threads for the evaluations, the calling one included: `RAYON_NUM_THREADS` if it is
-/// a positive number, else the available cores.
+/// a positive number, else 1.
 fn thread_count() -> usize {
     std::env::var("RAYON_NUM_THREADS")
         .ok()
         .and_then(|v| v.trim().parse::<usize>().ok())
         .filter(|&n| n > 0)
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .unwrap_or(1)
 }
 
 /// This process's helper pool, if it has more than the calling thread.

@@ -52,9 +52,7 @@ def plan(spec: Spec, out: str | Path, repeats: int | None = None) -> list[tuple[
 
 
 class _LocalPool:
-    """A process pool (spawned workers, Ctrl-C ignored there, stderr to the log), whose
-    workers share the cores: each evaluates its NLPs on `cores // jobs` threads (at least
-    one)."""
+    """A process pool (spawned workers, Ctrl-C ignored there, stderr to the log)."""
 
     retry_crashes = True
 
@@ -67,7 +65,7 @@ class _LocalPool:
             max_workers=self.jobs,
             mp_context=multiprocessing.get_context("spawn"),
             initializer=init_worker,
-            initargs=(str(self.log), os.getpid(), max(1, (os.cpu_count() or 1) // self.jobs)),
+            initargs=(str(self.log), os.getpid()),
         )
 
     def submit(self, cfg: RunConfig, guess: dict | None, source: str | None) -> Any:

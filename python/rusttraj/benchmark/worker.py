@@ -87,18 +87,12 @@ def _exit_with_parent(parent: int) -> None:
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
-def init_worker(
-    log_path: str | None, parent: int | None = None, threads: int | None = None
-) -> None:
+def init_worker(log_path: str | None, parent: int | None = None) -> None:
     """Process-pool initializer: exit when the coordinator (process id `parent`) dies;
-    ignore Ctrl-C (the coordinator handles it, so no run is recorded as interrupted); send
-    the solvers' own stderr output to `log_path`; and evaluate the NLPs on `threads`
-    threads unless `RAYON_NUM_THREADS` is set already (so that the workers together use no
-    more threads than there are cores)."""
+    ignore Ctrl-C (the coordinator handles it, so no run is recorded as interrupted); and
+    send the solvers' own stderr output to `log_path`."""
     if parent is not None:
         _exit_with_parent(parent)
-    if threads is not None:
-        os.environ.setdefault("RAYON_NUM_THREADS", str(threads))
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if log_path is not None:
         fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
