@@ -108,6 +108,29 @@ struct NodeValues<'a> {
     jac: &'a [f64],
 }
 
+/// The model values at the two ends of one interval.
+struct IntervalEnds<'a> {
+    /// `f` at the interval's first and last node.
+    fa: &'a [f64],
+    fb: &'a [f64],
+    /// The model Jacobians at the interval's first and last node (`nx x nz` each).
+    ja: &'a [f64],
+    jb: &'a [f64],
+}
+
+impl<'a> NodeValues<'a> {
+    /// The values at nodes `k` and `k + 1` (`nx` states, `nz` node variables).
+    fn interval(&self, k: usize, nx: usize, nz: usize) -> IntervalEnds<'a> {
+        let b = nx * nz;
+        IntervalEnds {
+            fa: &self.f[k * nx..(k + 1) * nx],
+            fb: &self.f[(k + 1) * nx..(k + 2) * nx],
+            ja: &self.jac[k * b..(k + 1) * b],
+            jb: &self.jac[(k + 1) * b..(k + 2) * b],
+        }
+    }
+}
+
 /// One task of [`Transcription::hessian_values`].
 enum HessianTask<'a> {
     /// Intervals `range`: their blocks into `vals`, through the midpoint model Hessians
@@ -1378,10 +1401,7 @@ impl Transcription {
         let per = self.interval_hess_entries.len();
         for k in range.clone() {
             let sigma = &lambda[k * nx..(k + 1) * nx];
-            let (ja, jb) = (
-                &nodes.jac[k * nx * nz..(k + 1) * nx * nz],
-                &nodes.jac[(k + 1) * nx * nz..(k + 2) * nx * nz],
-            );
+            let IntervalEnds { ja, jb, .. } = nodes.interval(k, nx, nz);
             s.hess.iter_mut().for_each(|v| *v = 0.0);
             let dt_row = (w - 1) * w;
             // d/dz (alpha (-sigma'f + w psi)) at both ends: the (z, dT) cross terms. Products
@@ -1523,15 +1543,7 @@ impl Transcription {
     ) {
         let (nx, nz, dt) = (self.nx, self.nz, y[self.n - 1]);
         let w = 2 * nz + 1;
-        let (b, r) = (nx * nz, nx);
-        let (ja, jb) = (
-            &nodes.jac[k * b..(k + 1) * b],
-            &nodes.jac[(k + 1) * b..(k + 2) * b],
-        );
-        let (fa, fb) = (
-            &nodes.f[k * r..(k + 1) * r],
-            &nodes.f[(k + 1) * r..(k + 2) * r],
-        );
+        let IntervalEnds { fa, fb, ja, jb } = nodes.interval(k, nx, nz);
         d.iter_mut().for_each(|v| *v = 0.0);
         for i in 0..nx {
             let r = &mut d[i * w..(i + 1) * w];
@@ -1574,15 +1586,7 @@ impl Transcription {
     ) {
         let (nx, nz, dt) = (self.nx, self.nz, y[self.n - 1]);
         let w = 2 * nz + 1;
-        let (b, r) = (nx * nz, nx);
-        let (ja, jb) = (
-            &nodes.jac[k * b..(k + 1) * b],
-            &nodes.jac[(k + 1) * b..(k + 2) * b],
-        );
-        let (fa, fb) = (
-            &nodes.f[k * r..(k + 1) * r],
-            &nodes.f[(k + 1) * r..(k + 2) * r],
-        );
+        let IntervalEnds { fa, fb, ja, jb } = nodes.interval(k, nx, nz);
         let (fc, jc) = (mid.f, mid.jac);
         let scale = 4.0 / 6.0 * dt;
         for i in 0..nx {
@@ -1627,10 +1631,7 @@ impl Transcription {
     fn fill_c(&self, nodes: NodeValues<'_>, k: usize, dt: f64, c: &mut [f64]) {
         let (nx, nz) = (self.nx, self.nz);
         let w = 2 * nz + 1;
-        let (ja, jb) = (
-            &nodes.jac[k * nx * nz..(k + 1) * nx * nz],
-            &nodes.jac[(k + 1) * nx * nz..(k + 2) * nx * nz],
-        );
+        let IntervalEnds { fa, fb, ja, jb } = nodes.interval(k, nx, nz);
         c.iter_mut().for_each(|v| *v = 0.0);
         for i in 0..nz {
             let row = &mut c[i * w..(i + 1) * w];
@@ -1639,7 +1640,7 @@ impl Transcription {
                     row[j] = dt / 8.0 * ja[i * nz + j];
                     row[nz + j] = -dt / 8.0 * jb[i * nz + j];
                 }
-                row[w - 1] = (nodes.f[k * nx + i] - nodes.f[(k + 1) * nx + i]) / 8.0;
+                row[w - 1] = (fa[i] - fb[i]) / 8.0;
             }
             row[i] += 0.5;
             row[nz + i] += 0.5;
