@@ -64,6 +64,34 @@ def grid_layout(names: list[str], nodes: int) -> GridLayout:
     return GridLayout(lane, index, on_interval, table, tuple(lanes), off_grid)
 
 
+def _positions(
+    layout: GridLayout, at_nodes: np.ndarray, at_intervals: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The entries of `layout` on the grid, and for each its position on the previous grid
+    (`at_nodes[k]` for node k, `at_intervals[k]` for interval k)."""
+    placed = np.nonzero(layout.lane >= 0)[0]
+    idx = layout.index[placed]
+    inter = layout.on_interval[placed]
+    pos = np.where(inter, at_intervals[np.minimum(idx, at_intervals.size - 1)], at_nodes[idx])
+    return placed, pos
+
+
+def _neighbours(
+    previous: GridLayout, lanes: np.ndarray, pos: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For positions `pos` on lanes `lanes` of the previous grid: its entries before and
+    after (-1 where the lane has none) and the weight of the one after. Past a lane's last
+    entry the one before is held."""
+    a = np.floor(pos).astype(np.int64)
+    w = pos - a
+    b = np.minimum(a + 1, previous.table.shape[1] - 1)
+    ra = previous.table[lanes, a]
+    rb = previous.table[lanes, b]
+    rb = np.where(rb >= 0, rb, ra)
+    w = np.where(rb == ra, 0.0, w)
+    return ra, rb, w
+
+
 def _sources(
     layout: GridLayout, at_nodes: np.ndarray, at_intervals: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -71,19 +99,10 @@ def _sources(
     of the one after (an entry off the grid, or without neighbours, is its own source)."""
     own = np.arange(layout.lane.size)
     before, after, weight = own.copy(), own.copy(), np.zeros(own.size)
-    placed = np.nonzero(layout.lane >= 0)[0]
+    placed, pos = _positions(layout, at_nodes, at_intervals)
     if placed.size == 0:
         return before, after, weight
-    idx = layout.index[placed]
-    inter = layout.on_interval[placed]
-    pos = np.where(inter, at_intervals[np.minimum(idx, at_intervals.size - 1)], at_nodes[idx])
-    a = np.floor(pos).astype(np.int64)
-    w = pos - a
-    b = np.minimum(a + 1, layout.table.shape[1] - 1)
-    ra = layout.table[layout.lane[placed], a]
-    rb = layout.table[layout.lane[placed], b]
-    rb = np.where(rb >= 0, rb, ra)  # past a lane's last entry: hold it
-    w = np.where(rb == ra, 0.0, w)
+    ra, rb, w = _neighbours(layout, layout.lane[placed], pos)
     ok = ra >= 0
     before[placed[ok]], after[placed[ok]], weight[placed[ok]] = ra[ok], rb[ok], w[ok]
     return before, after, weight
@@ -150,21 +169,14 @@ def _regridded(values: np.ndarray, old: GridLayout, new: GridLayout) -> np.ndarr
     out = np.zeros(new.lane.size)
     for name, e in new.off_grid.items():
         out[e] = values[old.off_grid[name]]
-    placed = np.nonzero(new.lane >= 0)[0]
-    idx, inter = new.index[placed], new.on_interval[placed]
     r = (old_n - 1) / (new_n - 1)
-    pos = np.where(
-        inter,
-        np.clip((idx + 0.5) * r - 0.5, 0.0, old_n - 2),
-        np.clip(idx * r, 0.0, old_n - 1),
-    )
-    pos = _snapped(pos)
-    a = pos.astype(np.int64)  # positions are >= 0: truncation is the floor
-    w = pos - a
-    lanes = new.lane[placed]  # the same lane numbers in both (same_kinds)
-    ra = old.table[lanes, a]
-    rb = old.table[lanes, np.minimum(a + 1, old_n - 1)]
-    ra, rb = np.where(ra >= 0, ra, rb), np.where(rb >= 0, rb, ra)
+    k = np.arange(new_n)
+    at_nodes = _snapped(np.clip(k * r, 0.0, old_n - 1))
+    at_intervals = _snapped(np.clip((k[:-1] + 0.5) * r - 0.5, 0.0, old_n - 2))
+    placed, pos = _positions(new, at_nodes, at_intervals)
+    # The same lane numbers in both layouts (same_kinds).
+    ra, rb, w = _neighbours(old, new.lane[placed], pos)
+    ra = np.where(ra >= 0, ra, rb)  # no old entry before: the one after
     w = np.where(ra == rb, 0.0, w)
     ok = ra >= 0
     out[placed[ok]] = (1.0 - w[ok]) * values[ra[ok]] + w[ok] * values[rb[ok]]
