@@ -23,6 +23,8 @@
 use std::cell::RefCell;
 use std::fmt;
 
+mod optimise;
+
 /// Bad tape data: the message names the instruction and what was wrong.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TapeError(pub String);
@@ -39,8 +41,13 @@ impl std::error::Error for TapeError {}
 /// interpreter loop.
 macro_rules! operations {
     (unary: [$($un:ident $uname:literal |$ua:ident| $ue:expr;)*]
-     binary: [$($bn:ident $bname:literal |$ba:ident, $bb:ident| $be:expr;)*]) => {
+     binary: [$($bn:ident $bname:literal |$ba:ident, $bb:ident| $be:expr;)*]
+     fused2: [$($f2:ident |$f2a:ident, $f2b:ident| $f2e:expr;)*]
+     fused3: [$($f3:ident |$f3a:ident, $f3b:ident, $f3c:ident| $f3e:expr;)*]
+     fused4: [$($f4:ident |$f4a:ident, $f4b:ident, $f4c:ident, $f4d:ident| $f4e:expr;)*]) => {
         /// One decoded instruction; registers and indices are checked by [`Tape::new`].
+        /// The fused operations (two or more raw operations in one instruction, with the
+        /// same roundings) come only from [`Tape::optimised`].
         #[derive(Debug, Clone, Copy, PartialEq)]
         enum Instr {
             Input { r: u32, arg: u32, idx: u32 },
@@ -48,6 +55,9 @@ macro_rules! operations {
             Const { r: u32, value: f64 },
             $($un { r: u32, a: u32 },)*
             $($bn { r: u32, a: u32, b: u32 },)*
+            $($f2 { r: u32, a: u32, b: u32 },)*
+            $($f3 { r: u32, a: u32, b: u32, c: u32 },)*
+            $($f4 { r: u32, a: u32, b: u32, c: u32, d: u32 },)*
         }
 
         /// The operation names, in the order of their codes in raw instructions.
@@ -70,13 +80,33 @@ macro_rules! operations {
             }
 
             /// The registers the instruction reads and the one it writes.
-            fn registers(&self) -> ([Option<u32>; 2], Option<u32>) {
+            fn registers(&self) -> ([Option<u32>; 4], Option<u32>) {
                 match *self {
-                    Instr::Input { r, .. } | Instr::Const { r, .. } => ([None, None], Some(r)),
-                    Instr::Output { r, .. } => ([Some(r), None], None),
-                    $(Instr::$un { r, a } => ([Some(a), None], Some(r)),)*
-                    $(Instr::$bn { r, a, b } => ([Some(a), Some(b)], Some(r)),)*
+                    Instr::Input { r, .. } | Instr::Const { r, .. } => ([None; 4], Some(r)),
+                    Instr::Output { r, .. } => ([Some(r), None, None, None], None),
+                    $(Instr::$un { r, a } => ([Some(a), None, None, None], Some(r)),)*
+                    $(Instr::$bn { r, a, b } => ([Some(a), Some(b), None, None], Some(r)),)*
+                    $(Instr::$f2 { r, a, b } => ([Some(a), Some(b), None, None], Some(r)),)*
+                    $(Instr::$f3 { r, a, b, c } => ([Some(a), Some(b), Some(c), None], Some(r)),)*
+                    $(Instr::$f4 { r, a, b, c, d } => ([Some(a), Some(b), Some(c), Some(d)], Some(r)),)*
                 }
+            }
+
+            /// The instruction with every register it reads mapped by `read` and the one it
+            /// writes (if any) replaced by `write`.
+            fn renamed(self, mut read: impl FnMut(u32) -> u32, write: u32) -> Instr {
+                let mut rd = |q: &mut u32| *q = read(*q);
+                let mut ins = self;
+                match &mut ins {
+                    Instr::Input { r, .. } | Instr::Const { r, .. } => *r = write,
+                    Instr::Output { r, .. } => rd(r),
+                    $(Instr::$un { r, a } => { rd(a); *r = write; })*
+                    $(Instr::$bn { r, a, b } => { rd(a); rd(b); *r = write; })*
+                    $(Instr::$f2 { r, a, b } => { rd(a); rd(b); *r = write; })*
+                    $(Instr::$f3 { r, a, b, c } => { rd(a); rd(b); rd(c); *r = write; })*
+                    $(Instr::$f4 { r, a, b, c, d } => { rd(a); rd(b); rd(c); rd(d); *r = write; })*
+                }
+                ins
             }
         }
 
@@ -95,6 +125,19 @@ macro_rules! operations {
                     $(Instr::$bn { r, a, b } => {
                         let ($ba, $bb) = (w[a as usize], w[b as usize]);
                         w[r as usize] = $be;
+                    })*
+                    $(Instr::$f2 { r, a, b } => {
+                        let ($f2a, $f2b) = (w[a as usize], w[b as usize]);
+                        w[r as usize] = $f2e;
+                    })*
+                    $(Instr::$f3 { r, a, b, c } => {
+                        let ($f3a, $f3b, $f3c) = (w[a as usize], w[b as usize], w[c as usize]);
+                        w[r as usize] = $f3e;
+                    })*
+                    $(Instr::$f4 { r, a, b, c, d } => {
+                        let ($f4a, $f4b, $f4c, $f4d) =
+                            (w[a as usize], w[b as usize], w[c as usize], w[d as usize]);
+                        w[r as usize] = $f4e;
                     })*
                 }
             }
@@ -140,6 +183,28 @@ macro_rules! operations {
                             $be
                         });
                     })*
+                    $(Instr::$f2 { r, a, b } => {
+                        let (va, vb) = (w[a as usize], w[b as usize]);
+                        w[r as usize] = std::array::from_fn(|l| {
+                            let ($f2a, $f2b) = (va[l], vb[l]);
+                            $f2e
+                        });
+                    })*
+                    $(Instr::$f3 { r, a, b, c } => {
+                        let (va, vb, vc) = (w[a as usize], w[b as usize], w[c as usize]);
+                        w[r as usize] = std::array::from_fn(|l| {
+                            let ($f3a, $f3b, $f3c) = (va[l], vb[l], vc[l]);
+                            $f3e
+                        });
+                    })*
+                    $(Instr::$f4 { r, a, b, c, d } => {
+                        let (va, vb, vc, vd) =
+                            (w[a as usize], w[b as usize], w[c as usize], w[d as usize]);
+                        w[r as usize] = std::array::from_fn(|l| {
+                            let ($f4a, $f4b, $f4c, $f4d) = (va[l], vb[l], vc[l], vd[l]);
+                            $f4e
+                        });
+                    })*
                 }
             }
         }
@@ -147,13 +212,13 @@ macro_rules! operations {
 }
 
 /// Points evaluated together by [`Tape::eval_many`]: one instruction dispatch serves them
-/// all, and the arithmetic of the lanes vectorises. Dispatch dominates an instruction's
-/// cost up to about 16 lanes (a 4270-instruction Hessian tape: 4.0 µs a point at 4 lanes,
-/// 2.6 at 8, 1.7 at 16, 1.4 at 32).
-pub const LANES: usize = 16;
+/// all, and the arithmetic of the lanes vectorises. The ballbot's optimised Hessian tape
+/// (2384 instructions) at 201 points: 0.77 µs a point at 8 lanes, 0.78 at 16, 0.70 at 32;
+/// its Jacobian tape 0.42, 0.34, 0.30 µs.
+pub const LANES: usize = 32;
 
 /// The narrower groups for the last points of [`Tape::eval_many`] (fewer repeated points).
-const TAIL_LANES: [usize; 2] = [4, 8];
+const TAIL_LANES: [usize; 2] = [8, 16];
 
 /// One argument of [`Tape::eval_many`] for every point: point `p`'s vector starts at
 /// `data[offset + p * stride]` (`stride = 0`: the same vector for every point).
@@ -244,6 +309,18 @@ operations! {
         Fmax "fmax" |x, y| x.max(y);
         Atan2 "atan2" |x, y| x.atan2(y);
         Hypot "hypot" |x, y| x.hypot(y);
+    ]
+    fused2: [
+        NegMul |x, y| -(x * y);
+    ]
+    fused3: [
+        MulAdd |x, y, z| x * y + z;
+        MulSub |x, y, z| x * y - z;
+        SubMul |x, y, z| x - y * z;
+    ]
+    fused4: [
+        Mul2Add |x, y, z, t| x * y + z * t;
+        Mul2Sub |x, y, z, t| x * y - z * t;
     ]
 }
 
@@ -494,8 +571,8 @@ mod tests {
     fn many_points_equal_single_evaluations() {
         let (code, consts) = sample();
         let tape = Tape::new(&code, &consts, 2, &[2], &[1]).unwrap();
-        // every way the last points are grouped: 4, 8 or 16 lanes, after full groups or not
-        for count in [1, 3, 7, 13, 16, 21, 29] {
+        // every way the last points are grouped: 8, 16 or 32 lanes, after full groups or not
+        for count in [1, 3, 7, 13, 16, 21, 29, 32, 37, 45, 64, 75] {
             // points (x0, x1) interleaved with a padding entry: stride 3, offset 1
             let data: Vec<f64> = (0..3 * count).map(|i| 0.1 * i as f64 - 0.8).collect();
             let mut many = vec![f64::NAN; count];

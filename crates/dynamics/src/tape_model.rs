@@ -58,7 +58,9 @@ fn expect_shape(
 }
 
 impl TapeModel {
-    /// Checks the tapes' shapes against `info` and that `f` is written in full.
+    /// Checks the tapes' shapes against `info` and that `f` is written in full; the model
+    /// keeps the tapes optimised ([`Tape::optimised`]: the same values from fewer
+    /// instructions).
     pub fn new(info: ModelInfo, f: Tape, jacobian: Tape, hessian: Tape) -> Result<Self, TapeError> {
         let (nx, nu, np) = (
             info.state_names.len(),
@@ -104,9 +106,9 @@ impl TapeModel {
             jac_pattern: jacobian.written(1),
             hess_pattern,
             info,
-            f,
-            jacobian,
-            hessian,
+            f: f.optimised(),
+            jacobian: jacobian.optimised(),
+            hessian: hessian.optimised(),
         })
     }
 

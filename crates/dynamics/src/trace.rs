@@ -8,9 +8,10 @@
 //! `lam . f` as graph nodes, and one forward sweep per input direction `j` differentiates
 //! those nodes along `z_j`. Zeros are structural (a node that does not depend on `z_j` has
 //! no tangent), so only the non-zero entries get code: for a control-affine model no
-//! `u x u` entry is ever formed. The lower triangle is computed and mirrored. The live
-//! part of the graph is emitted as a tape with reused registers, and the interpreter runs
-//! it on many points at once ([`Tape::eval_many`]).
+//! `u x u` entry is ever formed. The lower triangle is computed and mirrored. The graph is
+//! emitted as a tape and optimised ([`Tape::optimised`]: dead nodes dropped, products
+//! fused into their sums, runs of one operation, reused registers), and the interpreter
+//! runs it on many points at once ([`Tape::eval_many`]).
 //!
 //! This replaces hyper-dual numbers, whose cost grows with the square of the seeded
 //! variables at every operation: here each operation of the gradient costs one tangent
@@ -301,140 +302,38 @@ impl Graph {
         tan
     }
 
-    /// A topological order of the live nodes that keeps nodes of one operation together
-    /// where the dependencies allow: among the ready nodes, the next one does the previous
-    /// one's operation if any does, else it is the earliest ready node. Runs of one
-    /// operation make the interpreter's dispatch branch predictable; the values computed
-    /// are the same in any topological order.
-    fn schedule(&self, live: &[bool], operands: impl Fn(usize) -> [Option<u32>; 2]) -> Vec<usize> {
-        use std::cmp::Reverse;
-        use std::collections::BinaryHeap;
-        let count = self.nodes.len();
-        let kind = |n: usize| std::mem::discriminant(&self.nodes[n]);
-        let distinct = |n: usize| {
-            let [a, b] = operands(n);
-            [a, if b == a { None } else { b }]
-        };
-        let mut users: Vec<Vec<usize>> = vec![Vec::new(); count];
-        let mut pending = vec![0usize; count];
-        for n in (0..count).filter(|&n| live[n]) {
-            for a in distinct(n).into_iter().flatten() {
-                users[a as usize].push(n);
-                pending[n] += 1;
-            }
-        }
-        let mut ready: HashMap<_, BinaryHeap<Reverse<usize>>> = HashMap::new();
-        for n in (0..count).filter(|&n| live[n] && pending[n] == 0) {
-            ready.entry(kind(n)).or_default().push(Reverse(n));
-        }
-        let mut order = Vec::with_capacity(count);
-        let mut last = None;
-        loop {
-            let earliest = ready
-                .iter()
-                .filter_map(|(k, h)| h.peek().map(|&Reverse(n)| (n, *k)))
-                .min_by_key(|&(n, _)| n);
-            let Some((_, first_kind)) = earliest else {
-                break;
-            };
-            let same = last.filter(|k| ready.get(k).is_some_and(|h| !h.is_empty()));
-            let k = same.unwrap_or(first_kind);
-            let Some(Reverse(n)) = ready.get_mut(&k).and_then(|h| h.pop()) else {
-                break;
-            };
-            order.push(n);
-            last = Some(k);
-            for &u in &users[n] {
-                pending[u] -= 1;
-                if pending[u] == 0 {
-                    ready.entry(kind(u)).or_default().push(Reverse(u));
-                }
-            }
-        }
-        order
-    }
-
-    /// Emits the nodes that `outputs` (triples: output number, entry, node) need as a tape
-    /// with arguments of sizes `inputs` and outputs of sizes `out_sizes`.
+    /// Emits the graph as a tape that writes `outputs` (triples: output number, entry,
+    /// node), with arguments of sizes `inputs` and outputs of sizes `out_sizes`: every
+    /// node in id order, in a register of its own (optimise it with [`Tape::optimised`]).
     fn emit(&self, outputs: &[(u32, u32, u32)], inputs: &[usize], out_sizes: &[usize]) -> Tape {
-        let count = self.nodes.len();
-        let operands = |n: usize| -> [Option<u32>; 2] {
-            match self.nodes[n] {
-                Node::Input(..) | Node::Const(_) => [None, None],
-                Node::Neg(a) | Node::Sin(a) | Node::Cos(a) | Node::Inv(a) => [Some(a), None],
-                Node::Add(a, b) | Node::Sub(a, b) | Node::Mul(a, b) | Node::Div(a, b) => {
-                    [Some(a), Some(b)]
-                }
-            }
-        };
-        let mut live = vec![false; count];
-        let mut outs_of: Vec<Vec<(u32, u32)>> = vec![Vec::new(); count];
+        let mut outs_of: Vec<Vec<(u32, u32)>> = vec![Vec::new(); self.nodes.len()];
         for &(o, idx, n) in outputs {
-            live[n as usize] = true;
             outs_of[n as usize].push((o, idx));
         }
-        for n in (0..count).rev() {
-            if live[n] {
-                for a in operands(n).into_iter().flatten() {
-                    live[a as usize] = true;
-                }
-            }
-        }
-        let order = self.schedule(&live, operands);
-        // Position in `order` of each node's last user (`NO_USE` for none).
-        const NO_USE: usize = usize::MAX;
-        let mut last_use = vec![NO_USE; count];
-        for (p, &n) in order.iter().enumerate() {
-            for a in operands(n).into_iter().flatten() {
-                let u = &mut last_use[a as usize];
-                *u = if *u == NO_USE { p } else { (*u).max(p) };
-            }
-        }
+        // Node ids are a topological order: register `n` holds node `n`.
         let code = |name: &str| OP_NAMES.iter().position(|&op| op == name).unwrap() as i64;
-        let mut reg = vec![u32::MAX; count];
-        let mut free: Vec<u32> = Vec::new();
-        let mut registers = 0u32;
         let (mut raw, mut constants) = (Vec::new(), Vec::new());
-        for (p, &n) in order.iter().enumerate() {
-            let ops = operands(n);
-            let r_of = |a: Option<u32>| a.map_or(0, |a| reg[a as usize] as i64);
-            let (ra, rb) = (r_of(ops[0]), r_of(ops[1]));
-            // Operands whose last use is this node free their registers first: the
-            // interpreter reads operands before it writes the result.
-            let second = if ops[1] == ops[0] { None } else { ops[1] };
-            for a in [ops[0], second].into_iter().flatten() {
-                if last_use[a as usize] == p {
-                    free.push(reg[a as usize]);
-                }
-            }
-            let r = free.pop().unwrap_or_else(|| {
-                registers += 1;
-                registers - 1
-            });
-            reg[n] = r;
-            let (op, a, b, c) = match self.nodes[n] {
+        for (n, node) in self.nodes.iter().enumerate() {
+            let (op, a, b, c) = match *node {
                 Node::Input(arg, idx) => ("input", arg as i64, idx as i64, 0.0),
                 Node::Const(bits) => ("const", 0, 0, f64::from_bits(bits)),
-                Node::Neg(_) => ("neg", ra, 0, 0.0),
-                Node::Sin(_) => ("sin", ra, 0, 0.0),
-                Node::Cos(_) => ("cos", ra, 0, 0.0),
-                Node::Inv(_) => ("inv", ra, 0, 0.0),
-                Node::Add(..) => ("add", ra, rb, 0.0),
-                Node::Sub(..) => ("sub", ra, rb, 0.0),
-                Node::Mul(..) => ("mul", ra, rb, 0.0),
-                Node::Div(..) => ("div", ra, rb, 0.0),
+                Node::Neg(a) => ("neg", a as i64, 0, 0.0),
+                Node::Sin(a) => ("sin", a as i64, 0, 0.0),
+                Node::Cos(a) => ("cos", a as i64, 0, 0.0),
+                Node::Inv(a) => ("inv", a as i64, 0, 0.0),
+                Node::Add(a, b) => ("add", a as i64, b as i64, 0.0),
+                Node::Sub(a, b) => ("sub", a as i64, b as i64, 0.0),
+                Node::Mul(a, b) => ("mul", a as i64, b as i64, 0.0),
+                Node::Div(a, b) => ("div", a as i64, b as i64, 0.0),
             };
-            raw.push([code(op), r as i64, a, b]);
+            raw.push([code(op), n as i64, a, b]);
             constants.push(c);
             for &(o, idx) in &outs_of[n] {
-                raw.push([code("output"), r as i64, o as i64, idx as i64]);
+                raw.push([code("output"), n as i64, o as i64, idx as i64]);
                 constants.push(0.0);
             }
-            if last_use[n] == NO_USE {
-                free.push(r);
-            }
         }
-        Tape::new(&raw, &constants, registers as usize, inputs, out_sizes)
+        Tape::new(&raw, &constants, self.nodes.len(), inputs, out_sizes)
             .expect("emitted tapes index their own registers and arguments")
     }
 }
@@ -589,8 +488,21 @@ impl JacobianTape {
 }
 
 /// Traces `eval` once and builds the tape of `f` and its Jacobian: one forward sweep per
-/// input, structural zeros skipped.
+/// input, structural zeros skipped; the tape is optimised ([`Tape::optimised`]).
 pub fn jacobian_tape(
+    nx: usize,
+    nu: usize,
+    eval: impl FnOnce(&[Traced], &[Traced], &mut [Traced]),
+) -> JacobianTape {
+    let emitted = emitted_jacobian_tape(nx, nu, eval);
+    JacobianTape {
+        tape: emitted.tape.optimised(),
+        ..emitted
+    }
+}
+
+/// [`jacobian_tape`] as emitted from the graph, before [`Tape::optimised`].
+fn emitted_jacobian_tape(
     nx: usize,
     nu: usize,
     eval: impl FnOnce(&[Traced], &[Traced], &mut [Traced]),
@@ -677,8 +589,21 @@ impl Trace {
 }
 
 /// Traces `eval` (a model's `f` over `nx` states and `nu` inputs) once and builds the
-/// Hessian tape of `lam . f`.
+/// Hessian tape of `lam . f`, optimised ([`Tape::optimised`]).
 pub fn hessian_tape(
+    nx: usize,
+    nu: usize,
+    eval: impl FnOnce(&[Traced], &[Traced], &mut [Traced]),
+) -> HessianTape {
+    let emitted = emitted_hessian_tape(nx, nu, eval);
+    HessianTape {
+        tape: emitted.tape.optimised(),
+        ..emitted
+    }
+}
+
+/// [`hessian_tape`] as emitted from the graph, before [`Tape::optimised`].
+fn emitted_hessian_tape(
     nx: usize,
     nu: usize,
     eval: impl FnOnce(&[Traced], &[Traced], &mut [Traced]),
@@ -712,8 +637,10 @@ pub fn hessian_tape(
 
 #[cfg(test)]
 mod tests {
-    use super::{hessian_tape, jacobian_tape};
+    use super::{emitted_hessian_tape, emitted_jacobian_tape, hessian_tape, jacobian_tape};
     use crate::scalar::Scalar;
+    use crate::tape::Strided;
+    use crate::{Ballbot, Quadrotor};
     use nalgebra::{Const, U1};
     use num_dual::{Derivative, Dual2SVec64, DualSVec64};
 
@@ -788,5 +715,75 @@ mod tests {
         // an input f does not depend on has no entries
         let linear = jacobian_tape(1, 1, |x: &[_], _u: &[_], out: &mut [_]| out[0] = x[0] * 2.0);
         assert_eq!(linear.pattern, [true, false]);
+    }
+
+    /// Random points: `count` rows of `n` values in [-2, 2] (a fixed linear congruential
+    /// sequence).
+    fn random_rows(count: usize, n: usize, seed: u64) -> Vec<f64> {
+        let mut state = seed;
+        (0..count * n)
+            .map(|_| {
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                4.0 * ((state >> 11) as f64 / (1u64 << 53) as f64) - 2.0
+            })
+            .collect()
+    }
+
+    /// The optimised model tapes write the same entries as the emitted ones, with the
+    /// same values bit for bit, at random points, and are shorter.
+    #[test]
+    fn optimised_model_tapes_equal_the_emitted_ones() {
+        let ballbot = Ballbot::default();
+        let quadrotor = Quadrotor::default();
+        type Eval<'a> = Box<dyn Fn(&[super::Traced], &[super::Traced], &mut [super::Traced]) + 'a>;
+        let models: [(&str, usize, usize, Eval); 2] = [
+            ("ballbot", 10, 3, Box::new(|x, u, o| ballbot.eval(x, u, o))),
+            (
+                "quadrotor",
+                12,
+                4,
+                Box::new(|x, u, o| quadrotor.eval(x, u, o)),
+            ),
+        ];
+        for (name, nx, nu, eval) in &models {
+            let (nx, nu, nz) = (*nx, *nu, nx + nu);
+            let count = 45;
+            let zs = random_rows(count, nz, 7);
+            let lams = random_rows(count, nx, 11);
+            let [x, u] = Strided::state_and_input(&zs, nx, nz);
+            let lam = Strided {
+                data: &lams,
+                offset: 0,
+                stride: nx,
+            };
+            let hessians = [
+                emitted_hessian_tape(nx, nu, eval).tape,
+                hessian_tape(nx, nu, eval).tape,
+            ];
+            let jacobians = [
+                emitted_jacobian_tape(nx, nu, eval).tape,
+                jacobian_tape(nx, nu, eval).tape,
+            ];
+            let hess = hessians.each_ref().map(|t| {
+                let mut h = vec![f64::NAN; count * nz * nz];
+                t.eval_many(count, &[x, u, lam], &mut [&mut h]);
+                h
+            });
+            let jac = jacobians.each_ref().map(|t| {
+                let (mut f, mut j) = (vec![f64::NAN; count * nx], vec![f64::NAN; count * nx * nz]);
+                t.eval_many(count, &[x, u], &mut [&mut f, &mut j]);
+                [f, j]
+            });
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&hess[0]), bits(&hess[1]), "{name} Hessian");
+            assert_eq!(bits(&jac[0][0]), bits(&jac[1][0]), "{name} f");
+            assert_eq!(bits(&jac[0][1]), bits(&jac[1][1]), "{name} Jacobian");
+            for [emitted, optimised] in [&hessians, &jacobians] {
+                assert!(optimised.len() < emitted.len(), "{name}");
+                assert_eq!(optimised.written(0), emitted.written(0));
+            }
+        }
     }
 }

@@ -3,7 +3,8 @@
 
 mod common;
 
-use common::tape_text::ballbot_tapes;
+use common::tape_text::{ballbot_tape, ballbot_tapes};
+use rusttraj_dynamics::tape::Strided;
 use rusttraj_dynamics::{Ballbot, Dynamics};
 
 /// A small deterministic generator (no test dependency on a RNG crate).
@@ -77,4 +78,52 @@ fn tape_patterns_cover_the_native_patterns() {
     assert!(covers(tape.jacobian_pattern(), native.jacobian_pattern()));
     assert!(covers(tape.hessian_pattern(), native.hessian_pattern()));
     assert_eq!(tape.planar_position(), native.planar_position());
+}
+
+#[test]
+fn optimised_casadi_tapes_give_the_same_values() {
+    // CasADi's tapes as read against the optimised ones the model keeps: the same entries
+    // written with the same values, bit for bit, from fewer instructions.
+    let (nx, nz, count) = (10, 13, 45);
+    let zs = points(count, nz, 1.2, 3);
+    let lams = points(count, nx, 2.0, 5);
+    let [x, u] = Strided::state_and_input(&zs, nx, nz);
+    let lam = Strided {
+        data: &lams,
+        offset: 0,
+        stride: nx,
+    };
+    let none = Strided {
+        data: &[],
+        offset: 0,
+        stride: 0,
+    };
+    for name in ["f", "jacobian", "hessian"] {
+        let raw = ballbot_tape(name);
+        let optimised = raw.optimised();
+        assert!(
+            optimised.len() < raw.len(),
+            "{name}: {} of {}",
+            optimised.len(),
+            raw.len()
+        );
+        let args: Vec<Strided> = match name {
+            "hessian" => vec![x, u, lam, none],
+            _ => vec![x, u, none],
+        };
+        let run = |t: &rusttraj_dynamics::Tape| {
+            let mut outs: Vec<Vec<f64>> = t
+                .outputs()
+                .iter()
+                .map(|&n| vec![f64::NAN; count * n])
+                .collect();
+            let mut slices: Vec<&mut [f64]> = outs.iter_mut().map(|o| o.as_mut_slice()).collect();
+            t.eval_many(count, &args, &mut slices);
+            outs.concat()
+                .iter()
+                .map(|v| v.to_bits())
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(run(&raw), run(&optimised), "{name}");
+    }
 }

@@ -30,9 +30,14 @@ fn read_tape(path: &Path) -> Tape {
     Tape::new(&code, &constants, registers, &inputs, &outputs).unwrap()
 }
 
+/// The CasADi ballbot's tape `name` (`f`, `jacobian` or `hessian`) as read.
+pub fn ballbot_tape(name: &str) -> Tape {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    read_tape(&dir.join(format!("ballbot_{name}.tape")))
+}
+
 /// The CasADi ballbot as a tape model, with the native model's names.
 pub fn ballbot_tapes() -> TapeModel {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
     let native = Ballbot::default();
     let owned = |names: Vec<&str>| names.into_iter().map(String::from).collect();
     let info = ModelInfo {
@@ -43,6 +48,11 @@ pub fn ballbot_tapes() -> TapeModel {
         planar_position: native.planar_position(),
         facts: native.facts(),
     };
-    let tape = |name: &str| read_tape(&dir.join(format!("ballbot_{name}.tape")));
-    TapeModel::new(info, tape("f"), tape("jacobian"), tape("hessian")).unwrap()
+    TapeModel::new(
+        info,
+        ballbot_tape("f"),
+        ballbot_tape("jacobian"),
+        ballbot_tape("hessian"),
+    )
+    .unwrap()
 }
