@@ -130,6 +130,8 @@ pub(crate) struct InertiaTest {
     /// Position of each diagonal entry in the values.
     diag: Vec<usize>,
     n: usize,
+    /// Numerical factorisations so far (matrices rejected by their diagonal take none).
+    pub factorizations: usize,
 }
 
 impl InertiaTest {
@@ -156,6 +158,7 @@ impl InertiaTest {
             all: (0..p.nzval.len()).collect(),
             diag,
             n: p.n,
+            factorizations: 0,
         })
     }
 
@@ -165,6 +168,7 @@ impl InertiaTest {
             return false;
         }
         self.factor.update_values(&self.all, values);
+        self.factorizations += 1;
         self.factor.refactor().is_ok() && self.factor.positive_inertia() == self.n
     }
 }

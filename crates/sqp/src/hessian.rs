@@ -226,7 +226,7 @@ impl HessianModel {
                 &mut self.row_sums,
             ),
             Some(Convexification::Augmented) => {
-                return self.try_augmentation(a, p) || self.search(p);
+                return self.augmented(a, p);
             }
             Some(Convexification::Inertia) => return self.search(p),
             Some(Convexification::KktInertia) => {
@@ -313,6 +313,31 @@ impl HessianModel {
         false
     }
 
+    /// `P = H + rho A_W'A_W` by [`HessianModel::try_augmentation`], else `base + delta I`
+    /// with the smallest `delta > 0` of the trial sequence: the trial `delta = 0` would
+    /// factorise the augmentation's last rejected matrix (`base`) a second time.
+    fn augmented(&mut self, a: &[f64], p: &mut [f64]) -> bool {
+        if self.augmentation.is_none() {
+            return self.search(p);
+        }
+        if self.try_augmentation(a, p) {
+            return true;
+        }
+        let Some(inertia) = &mut self.inertia else {
+            return false;
+        };
+        let (base, diag) = (&self.base, &self.diag);
+        self.reg.restart();
+        while let Some(delta) = self.reg.next_trial() {
+            shifted(base, diag, delta, p);
+            if inertia.is_definite(p) {
+                self.reg.accept();
+                return true;
+            }
+        }
+        false
+    }
+
     /// The inertia-controlled `delta` search on `base`.
     fn search(&mut self, p: &mut [f64]) -> bool {
         let Some(inertia) = &mut self.inertia else {
@@ -335,7 +360,7 @@ impl HessianModel {
             return true;
         }
         self.unconvexified = false;
-        let convex = self.try_augmentation(a, p) || self.search(p);
+        let convex = self.augmented(a, p);
         self.augment_q(a, b, q);
         convex
     }
@@ -346,7 +371,7 @@ impl HessianModel {
     pub(crate) fn increase(&mut self, a: &[f64], p: &mut [f64]) -> bool {
         if self.unconvexified {
             self.unconvexified = false;
-            return self.try_augmentation(a, p) || self.search(p);
+            return self.augmented(a, p);
         }
         if let Some(aug) = &mut self.augmentation {
             if aug.rho > 0.0 {
@@ -416,5 +441,47 @@ fn shifted(base: &[f64], diag: &[usize], delta: f64, p: &mut [f64]) {
     p.copy_from_slice(base);
     for &k in diag {
         p[k] += delta;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_delta_search_after_a_failed_augmentation_does_not_refactorise_its_last_matrix() {
+        // H = diag(1, [[1, 2], [2, 1]]) is indefinite on the null space of the one equality
+        // row e_1', so no augmentation weight helps and P needs delta > 1.
+        let settings = SqpSettings::default();
+        let a = CscMatrix::new(1, 3, vec![0, 1, 1, 1], vec![0], vec![1.0]);
+        let (rows, cols) = ([0, 1, 2, 2], [0, 1, 2, 1]);
+        let mut model = HessianModel::new(&settings, &rows, &cols, &a, 1).unwrap();
+        model
+            .exact_values_mut()
+            .unwrap()
+            .copy_from_slice(&[1.0, 1.0, 1.0, 2.0]);
+        model.set_working_set(&[true]);
+        let mut p = vec![0.0; model.pattern().1.len()];
+        assert!(model.fill(&a.nzval, &mut p));
+        // The trial sequence without an earlier delta (IPOPT's): 1e-4, 1e-2, 1, 100.
+        let delta = model.delta();
+        assert!((delta - 100.0).abs() < 1e-9, "delta {delta}");
+        // The largest weight tried stays in P: 100 relative to max |H| = 2.
+        assert_eq!(model.rho(), 200.0);
+        // Weights 0, 1, 10 and 100 (relative to max |H| = 2) are factorised once each, then
+        // every delta of the sequence, but not the largest weight again with delta = 0.
+        let factorizations = model.inertia.as_ref().unwrap().factorizations;
+        assert_eq!(factorizations, 4 + 4);
+        let dense = |i: usize, j: usize| {
+            let (col, row) = (i.max(j), i.min(j));
+            let k = model.pattern.colptr[col]
+                + model.pattern.rowval[model.pattern.colptr[col]..model.pattern.colptr[col + 1]]
+                    .partition_point(|&r| r < row);
+            p[k]
+        };
+        // P = H + 100 * 2 * e_1 e_1' + delta I: the largest weight's Gram term stays.
+        assert!((dense(0, 0) - (1.0 + 200.0 + delta)).abs() < 1e-12);
+        assert!((dense(1, 1) - (1.0 + delta)).abs() < 1e-12);
+        assert!((dense(2, 1) - 2.0).abs() < 1e-12);
     }
 }
