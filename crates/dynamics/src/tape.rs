@@ -23,6 +23,7 @@
 use std::cell::RefCell;
 use std::fmt;
 
+pub mod kernel;
 mod optimise;
 
 /// Bad tape data: the message names the instruction and what was wrong.
@@ -90,6 +91,28 @@ macro_rules! operations {
                     $(Instr::$f3 { r, a, b, c } => ([Some(a), Some(b), Some(c), None], Some(r)),)*
                     $(Instr::$f4 { r, a, b, c, d } => ([Some(a), Some(b), Some(c), Some(d)], Some(r)),)*
                 }
+            }
+
+            /// The instruction's arithmetic as Rust source over named operands (`None` for
+            /// inputs, outputs and constants): the expression and the names, in the order of
+            /// the registers it reads.
+            fn expression(&self) -> Option<(&'static str, &'static [&'static str])> {
+                Some(match self {
+                    Instr::Input { .. } | Instr::Output { .. } | Instr::Const { .. } => {
+                        return None
+                    }
+                    $(Instr::$un { .. } => (stringify!($ue), &[stringify!($ua)]),)*
+                    $(Instr::$bn { .. } => (stringify!($be), &[stringify!($ba), stringify!($bb)]),)*
+                    $(Instr::$f2 { .. } => (stringify!($f2e), &[stringify!($f2a), stringify!($f2b)]),)*
+                    $(Instr::$f3 { .. } => (
+                        stringify!($f3e),
+                        &[stringify!($f3a), stringify!($f3b), stringify!($f3c)],
+                    ),)*
+                    $(Instr::$f4 { .. } => (
+                        stringify!($f4e),
+                        &[stringify!($f4a), stringify!($f4b), stringify!($f4c), stringify!($f4d)],
+                    ),)*
+                })
             }
 
             /// The instruction with every register it reads mapped by `read` and the one it
@@ -251,7 +274,8 @@ impl<'a> Strided<'a> {
     }
 }
 
-fn truth(v: bool) -> f64 {
+/// 1 for true, 0 for false (the comparisons' results).
+pub(crate) fn truth(v: bool) -> f64 {
     if v {
         1.0
     } else {

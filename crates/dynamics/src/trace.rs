@@ -18,6 +18,7 @@
 //! per direction it depends on. The model's parameters are constants of the traced graph.
 
 use crate::scalar::Scalar;
+use crate::tape::kernel::Compiled;
 use crate::tape::{Strided, Tape, OP_NAMES};
 use std::cell::RefCell;
 use std::collections::HashMap;
@@ -423,6 +424,8 @@ pub struct HessianTape {
     pub tape: Tape,
     /// `true` at the structural entries (row-major, `nz x nz`, symmetric).
     pub pattern: Vec<bool>,
+    /// The tape's built-in kernel, if its shape has one (it then runs `eval_many`).
+    pub compiled: Option<Compiled>,
 }
 
 impl HessianTape {
@@ -449,7 +452,10 @@ impl HessianTape {
             stride: nx,
         };
         let args = [x, u, lam];
-        self.tape.eval_many(count, &args, &mut [hess]);
+        match &self.compiled {
+            Some(kernel) => kernel.eval_many(count, &args, &mut [hess]),
+            None => self.tape.eval_many(count, &args, &mut [hess]),
+        }
     }
 
     fn sizes(&self) -> [usize; 3] {
@@ -467,6 +473,8 @@ pub struct JacobianTape {
     pub tape: Tape,
     /// `true` where `d f_i / d z_j` can be non-zero (row-major, `nx x nz`).
     pub pattern: Vec<bool>,
+    /// The tape's built-in kernel, if its shape has one (it then runs `eval_many`).
+    pub compiled: Option<Compiled>,
 }
 
 impl JacobianTape {
@@ -482,8 +490,11 @@ impl JacobianTape {
         let jac = &mut jac[..count * nx * nz];
         jac.iter_mut().for_each(|v| *v = 0.0);
         let args = Strided::state_and_input(zs, nx, nz);
-        self.tape
-            .eval_many(count, &args, &mut [&mut out[..count * nx], jac]);
+        let outs = &mut [&mut out[..count * nx], jac];
+        match &self.compiled {
+            Some(kernel) => kernel.eval_many(count, &args, outs),
+            None => self.tape.eval_many(count, &args, outs),
+        }
     }
 }
 
@@ -495,13 +506,15 @@ pub fn jacobian_tape(
     eval: impl FnOnce(&[Traced], &[Traced], &mut [Traced]),
 ) -> JacobianTape {
     let emitted = emitted_jacobian_tape(nx, nu, eval);
+    let tape = emitted.tape.optimised();
     JacobianTape {
-        tape: emitted.tape.optimised(),
+        compiled: Compiled::of(&emitted.tape.optimised_for_kernel()),
+        tape,
         ..emitted
     }
 }
 
-/// [`jacobian_tape`] as emitted from the graph, before [`Tape::optimised`].
+/// [`jacobian_tape`] as emitted from the graph, before [`Tape::optimised`] (no kernel).
 fn emitted_jacobian_tape(
     nx: usize,
     nu: usize,
@@ -526,7 +539,11 @@ fn emitted_jacobian_tape(
         }
     }
     let tape = graph.emit(&outputs, &[nx, nu], &[nx, nx * nz]);
-    JacobianTape { tape, pattern }
+    JacobianTape {
+        tape,
+        pattern,
+        compiled: None,
+    }
 }
 
 /// A model's Hessian tape, traced on first use (a model built for `f` alone never pays
@@ -596,13 +613,15 @@ pub fn hessian_tape(
     eval: impl FnOnce(&[Traced], &[Traced], &mut [Traced]),
 ) -> HessianTape {
     let emitted = emitted_hessian_tape(nx, nu, eval);
+    let tape = emitted.tape.optimised();
     HessianTape {
-        tape: emitted.tape.optimised(),
+        compiled: Compiled::of(&emitted.tape.optimised_for_kernel()),
+        tape,
         ..emitted
     }
 }
 
-/// [`hessian_tape`] as emitted from the graph, before [`Tape::optimised`].
+/// [`hessian_tape`] as emitted from the graph, before [`Tape::optimised`] (no kernel).
 fn emitted_hessian_tape(
     nx: usize,
     nu: usize,
@@ -632,7 +651,11 @@ fn emitted_hessian_tape(
         }
     }
     let tape = graph.emit(&outputs, &[nx, nu, nx], &[nz * nz]);
-    HessianTape { tape, pattern }
+    HessianTape {
+        tape,
+        pattern,
+        compiled: None,
+    }
 }
 
 #[cfg(test)]
@@ -785,5 +808,92 @@ mod tests {
                 assert_eq!(optimised.written(0), emitted.written(0));
             }
         }
+    }
+
+    /// The checked-in kernels are the ones the models' tapes generate now (after a change
+    /// of the model or of the tape passes, regenerate them with
+    /// `RUSTTRAJ_WRITE_KERNELS=1 cargo test -p rusttraj-dynamics --lib kernels`), the
+    /// models run them, and they give the interpreter's values bit for bit.
+    #[test]
+    fn kernels_are_generated_from_the_current_tapes() {
+        let ballbot = Ballbot::default();
+        let eval = |x: &[_], u: &[_], o: &mut [_]| ballbot.eval(x, u, o);
+        let (hessian, jacobian) = (hessian_tape(10, 3, eval), jacobian_tape(10, 3, eval));
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/tape/kernel");
+        let quadrotor = Quadrotor::default();
+        let quad_eval = |x: &[_], u: &[_], o: &mut [_]| quadrotor.eval(x, u, o);
+        let kernel_tapes = [
+            emitted_hessian_tape(10, 3, eval)
+                .tape
+                .optimised_for_kernel(),
+            emitted_jacobian_tape(10, 3, eval)
+                .tape
+                .optimised_for_kernel(),
+            emitted_hessian_tape(12, 4, quad_eval)
+                .tape
+                .optimised_for_kernel(),
+        ];
+        for (file, tape, about) in [
+            (
+                "ballbot_hessian",
+                &kernel_tapes[0],
+                "the ballbot's Hessian tape",
+            ),
+            (
+                "ballbot_jacobian",
+                &kernel_tapes[1],
+                "the ballbot's Jacobian tape",
+            ),
+            (
+                "quadrotor_hessian",
+                &kernel_tapes[2],
+                "the quadrotor's Hessian tape",
+            ),
+        ] {
+            let path = dir.join(format!("{file}.rs"));
+            let source = tape.kernel_source(about);
+            if std::env::var_os("RUSTTRAJ_WRITE_KERNELS").is_some() {
+                std::fs::write(&path, &source).unwrap();
+            }
+            let stored = std::fs::read_to_string(&path).unwrap();
+            assert!(stored == source, "{file}.rs is out of date: regenerate it");
+        }
+        assert!(hessian.compiled.is_some() && jacobian.compiled.is_some());
+        let (nx, nz, count) = (10, 13, 23);
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let quad = hessian_tape(12, 4, quad_eval);
+        for (what, h, nx, nz) in [("ballbot", &hessian, nx, nz), ("quadrotor", &quad, 12, 16)] {
+            let zs = random_rows(count, nz, 3);
+            let lams = random_rows(count, nx, 4);
+            let [x, u] = Strided::state_and_input(&zs, nx, nz);
+            let lam = Strided {
+                data: &lams,
+                offset: 0,
+                stride: nx,
+            };
+            let mut want = vec![f64::NAN; count * nz * nz];
+            h.tape.eval_many(count, &[x, u, lam], &mut [&mut want]);
+            let mut got = vec![f64::NAN; count * nz * nz];
+            let kernel = h.compiled.as_ref().unwrap();
+            kernel.eval_many(count, &[x, u, lam], &mut [&mut got]);
+            assert_eq!(bits(&got), bits(&want), "{what} Hessian kernel");
+        }
+        let zs = random_rows(count, nz, 5);
+        let [x, u] = Strided::state_and_input(&zs, nx, nz);
+        let mut want = [vec![f64::NAN; count * nx], vec![f64::NAN; count * nx * nz]];
+        let [wf, wj] = &mut want;
+        jacobian.tape.eval_many(count, &[x, u], &mut [wf, wj]);
+        let mut got = [vec![f64::NAN; count * nx], vec![f64::NAN; count * nx * nz]];
+        let [gf, gj] = &mut got;
+        let kernel = jacobian.compiled.as_ref().unwrap();
+        kernel.eval_many(count, &[x, u], &mut [gf, gj]);
+        assert_eq!(bits(&got.concat()), bits(&want.concat()), "Jacobian kernel");
+        // other parameters trace to other constants of the same shape: the same kernel
+        let heavier = Ballbot::new(crate::BallbotParams {
+            m_b: 3.0,
+            ..Default::default()
+        });
+        let eval = |x: &[_], u: &[_], o: &mut [_]| heavier.eval(x, u, o);
+        assert!(hessian_tape(10, 3, eval).compiled.is_some());
     }
 }

@@ -20,6 +20,14 @@ use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap};
 use std::mem::{discriminant, Discriminant};
 
+/// The order of the optimised instructions.
+enum Order {
+    /// Runs of one operation where the dependencies allow ([`schedule`]).
+    Runs,
+    /// The order of the tape's own instructions.
+    Tape,
+}
+
 /// What makes two instructions compute the same value: the operation, the values read and
 /// the argument entry or constant bits.
 type Key = (Discriminant<Instr>, [u32; 4], u64);
@@ -45,9 +53,28 @@ impl Tape {
     /// (see the module documentation). It writes the same output entries with the same
     /// values, bit for bit.
     pub fn optimised(&self) -> Tape {
+        self.optimised_in(Order::Runs)
+    }
+
+    /// As [`Tape::optimised`], but with the instructions in their order in this tape (each
+    /// value computed where the tape computes it first): the shorter lifetimes suit a
+    /// compiled kernel ([`crate::tape::kernel`]), which has no dispatch to predict.
+    pub fn optimised_for_kernel(&self) -> Tape {
+        self.optimised_in(Order::Tape)
+    }
+
+    fn optimised_in(&self, order: Order) -> Tape {
         let (values, outputs) = self.single_assignment();
         let values = fuse_products(values, &outputs);
-        let order = schedule(&values, &outputs);
+        let order = match order {
+            Order::Runs => schedule(&values, &outputs),
+            Order::Tape => {
+                let uses = use_counts(&values, &outputs);
+                (0..values.len() as u32)
+                    .filter(|&v| uses[v as usize] > 0)
+                    .collect()
+            }
+        };
         let (code, registers) = allocate(&values, &order, &outputs);
         Tape {
             code,
