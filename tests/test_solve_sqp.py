@@ -262,7 +262,7 @@ def test_merit_sqp_solves_two_obstacles_bounds_from_the_linear_guess():
     assert sqp.stats["dual_infeasibility"] <= 1e-6 and kkt_residual(sqp) <= 1e-5
 
 
-def test_warm_started_qps_reach_the_same_minimum_as_clarabel_alone():
+def test_warm_started_qps_reach_the_same_minimum_as_interior_point_solves_alone():
     prob = rt.tasks.ballbot("one_obstacle")
     kw = dict(scheme="hermite_simpson", nodes=60, solver="sqp", init="linear")
     warm = rt.solve(prob, **kw)
@@ -270,7 +270,29 @@ def test_warm_started_qps_reach_the_same_minimum_as_clarabel_alone():
     assert warm.success and cold.success
     assert cold.stats["qp_warm_solves"] == 0 and cold.stats["qp_factorizations"] == 0
     assert warm.objective == pytest.approx(cold.objective, rel=1e-7)
-    assert warm.stats["qp_iterations"] < cold.stats["qp_iterations"] / 3
+
+    def interior(sol):
+        return sol.stats["qp_iterations"] + sol.stats["qp_ipm_iterations"]
+
+    assert interior(warm) < interior(cold) / 3
+
+
+def test_the_own_interior_point_method_reaches_clarabels_minimum():
+    """The cold QP solves by the own interior-point method (the default) and by Clarabel
+    reach the same minimum from the zero guess, where the restoration phase's elastic QPs
+    are solved cold; the own method leaves few of them to Clarabel."""
+    prob = rt.tasks.ballbot("one_obstacle")
+    kw = dict(scheme="trapezoidal", nodes=40, solver="sqp", init="zero")
+    ipm = rt.solve(prob, **kw)
+    clarabel = rt.solve(prob, **kw, options={"qp_cold_solver": "clarabel"})
+    assert ipm.success and clarabel.success
+    assert clarabel.stats["qp_ipm_iterations"] == 0
+    assert ipm.stats["qp_ipm_iterations"] > 0
+    assert ipm.stats["qp_iterations"] < clarabel.stats["qp_iterations"]
+    assert ipm.objective == pytest.approx(clarabel.objective, rel=1e-7)
+    assert kkt_residual(ipm) <= 1e-5
+    with pytest.raises(ValueError, match="qp_cold_solver.*ipm.*clarabel"):
+        rt.solve(prob, **kw, options={"qp_cold_solver": "osqp"})
 
 
 def test_schur_updates_follow_the_iterates_of_refactorisations():
@@ -319,8 +341,8 @@ def test_kkt_inertia_reaches_the_augmented_minimum(task, scheme, init):
 def test_plain_and_elastic_qps_have_separate_correction_limits():
     """The plain QPs' correction limit does not depend on the elastic QPs' one: with no
     elastic corrections allowed the plain QPs are still solved on their active sets, and
-    with no plain corrections more of them fall back to Clarabel. Every variant reaches
-    the same minimum."""
+    with no plain corrections more of them fall back to an interior-point solve. Every
+    variant reaches the same minimum."""
     prob = rt.tasks.ballbot("one_obstacle")
     kw = dict(scheme="trapezoidal", nodes=40, solver="sqp", init="zero")
     default = rt.solve(prob, **kw)
@@ -336,7 +358,11 @@ def test_plain_and_elastic_qps_have_separate_correction_limits():
         assert kkt_residual(sol) <= 1e-5
     # Measured: 14 of 19 QPs solved warm with 40 plain corrections, 3 with none.
     assert no_plain.stats["qp_warm_solves"] < split.stats["qp_warm_solves"]
-    assert no_plain.stats["qp_iterations"] > split.stats["qp_iterations"]
+
+    def interior(sol):
+        return sol.stats["qp_iterations"] + sol.stats["qp_ipm_iterations"]
+
+    assert interior(no_plain) > interior(split)
     with pytest.raises(ValueError, match="qp_elastic_active_set_changes"):
         rt.solve(prob, **kw, options={"qp_elastic_active_set_changes": -1})
 

@@ -62,6 +62,8 @@ def solve_sqp(
         "qp_back_solves": r.qp_back_solves,
         "qp_schur_updates": r.qp_schur_updates,
         "qp_inertia_corrections": r.qp_inertia_corrections,
+        "qp_ipm_iterations": r.qp_ipm_iterations,
+        "qp_ipm_fallbacks": r.qp_ipm_fallbacks,
         "qp_active_set_time": r.time_qp_active_set,
         "primal_infeasibility": r.primal_infeasibility,
         "dual_infeasibility": r.dual_infeasibility,

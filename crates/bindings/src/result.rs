@@ -93,6 +93,8 @@ pub struct PySqpResult {
     qp_back_solves: usize,
     qp_schur_updates: usize,
     qp_inertia_corrections: usize,
+    qp_ipm_iterations: usize,
+    qp_ipm_fallbacks: usize,
     time_qp_active_set: f64,
     primal_infeasibility: f64,
     dual_infeasibility: f64,
@@ -127,6 +129,8 @@ impl PySqpResult {
             qp_back_solves: stats.qp_back_solves,
             qp_schur_updates: stats.qp_schur_updates,
             qp_inertia_corrections: stats.qp_inertia_corrections,
+            qp_ipm_iterations: stats.qp_ipm_iterations,
+            qp_ipm_fallbacks: stats.qp_ipm_fallbacks,
             time_qp_active_set: stats.qp_active_set_time.as_secs_f64(),
             primal_infeasibility: result.kkt.primal_infeasibility,
             dual_infeasibility: result.kkt.dual_infeasibility,
@@ -198,6 +202,19 @@ impl PySqpResult {
     #[getter]
     fn qp_inertia_corrections(&self) -> usize {
         self.qp_inertia_corrections
+    }
+
+    /// Iterations of the own interior-point QP method (`qp_cold_solver = "ipm"`), summed
+    /// over all QP solves.
+    #[getter]
+    fn qp_ipm_iterations(&self) -> usize {
+        self.qp_ipm_iterations
+    }
+
+    /// Cold QP solves the own interior-point method left to Clarabel.
+    #[getter]
+    fn qp_ipm_fallbacks(&self) -> usize {
+        self.qp_ipm_fallbacks
     }
 
     /// Seconds of the QP time spent in the active-set solves (failed attempts included).

@@ -165,17 +165,7 @@ pub(crate) struct ActiveSetQp {
     n: usize,
     n_eq: usize,
     n_rows: usize,
-    kkt: CscMatrix<f64>,
-    /// Position in `kkt.nzval` of each entry of `P.nzval`.
-    p_map: Vec<usize>,
-    /// Whether each entry of `P.nzval` is on the diagonal.
-    p_diag: Vec<bool>,
-    /// Position in `kkt.nzval` of each entry of `A.nzval`.
-    a_map: Vec<usize>,
-    /// Position in `kkt.nzval` of the diagonal entry of each row.
-    row_diag: Vec<usize>,
-    /// All positions of `kkt.nzval`, for QDLDL's value update.
-    all: Vec<usize>,
+    pattern: KktPattern,
     factor: Option<QDLDLFactorisation<f64>>,
     /// Whether `factor` holds the current `P`, `A` and `base`.
     fresh: bool,
@@ -227,42 +217,13 @@ impl ActiveSetQp {
     ) -> Self {
         let (n, n_rows) = (a.n, a.m);
         let rows = RowIndex::new(a);
+        let pattern = KktPattern::new(p, a, &rows);
         let dim = n + n_rows;
-        let mut colptr = Vec::with_capacity(dim + 1);
-        let mut rowval = Vec::with_capacity(p.rowval.len() + a.rowval.len() + n_rows);
-        let mut p_map = vec![0; p.rowval.len()];
-        let mut p_diag = vec![false; p.rowval.len()];
-        colptr.push(0);
-        for col in 0..n {
-            for k in p.colptr[col]..p.colptr[col + 1] {
-                p_map[k] = rowval.len();
-                p_diag[k] = p.rowval[k] == col;
-                rowval.push(p.rowval[k]);
-            }
-            colptr.push(rowval.len());
-        }
-        let mut a_map = vec![0; a.rowval.len()];
-        let mut row_diag = vec![0; n_rows];
-        for (r, diag) in row_diag.iter_mut().enumerate() {
-            for &(col, k) in rows.row(r) {
-                a_map[k] = rowval.len();
-                rowval.push(col);
-            }
-            *diag = rowval.len();
-            rowval.push(n + r);
-            colptr.push(rowval.len());
-        }
-        let nnz = rowval.len();
         Self {
             n,
             n_eq,
             n_rows,
-            kkt: CscMatrix::new(dim, dim, colptr, rowval, vec![0.0; nnz]),
-            p_map,
-            p_diag,
-            a_map,
-            row_diag,
-            all: (0..nnz).collect(),
+            pattern,
             factor: None,
             fresh: false,
             base: vec![false; n_rows],
@@ -313,7 +274,7 @@ impl ActiveSetQp {
     /// `delta` in `p` since its values last changed.
     pub(crate) fn commit_shift(&mut self, p: &mut [f64]) -> f64 {
         if self.shift != 0.0 {
-            for (v, &diag) in p.iter_mut().zip(&self.p_diag) {
+            for (v, &diag) in p.iter_mut().zip(self.pattern.p_diagonal()) {
                 if diag {
                     *v += self.shift;
                 }
@@ -621,47 +582,19 @@ impl ActiveSetQp {
     fn factorize(&mut self, data: &QpData<'_>) -> bool {
         self.schur.clear();
         self.base.copy_from_slice(&self.working);
-        let values = &mut self.kkt.nzval;
-        let diagonal = STATIC_REG + self.shift;
-        for (k, &v) in data.p.nzval.iter().enumerate() {
-            values[self.p_map[k]] = if self.p_diag[k] { v + diagonal } else { v };
-        }
+        let working = &self.working;
+        let pattern = &mut self.pattern;
+        pattern.write_p(data.p, 1.0, STATIC_REG + self.shift);
         for (k, &v) in data.a.nzval.iter().enumerate() {
             let row = data.a.rowval[k];
-            values[self.a_map[k]] = if self.working[row] { v } else { 0.0 };
+            pattern.kkt.nzval[pattern.a_map[k]] = if working[row] { v } else { 0.0 };
         }
-        for (r, &pos) in self.row_diag.iter().enumerate() {
-            values[pos] = if self.working[r] { -STATIC_REG } else { -1.0 };
+        for (r, &pos) in pattern.row_diag.iter().enumerate() {
+            pattern.kkt.nzval[pos] = if working[r] { -STATIC_REG } else { -1.0 };
         }
         self.factorizations += 1;
-        let outcome = catch_unwind(AssertUnwindSafe(|| match self.factor.as_mut() {
-            Some(factor) => {
-                factor.update_values(&self.all, &self.kkt.nzval);
-                factor.refactor().is_ok()
-            }
-            None => {
-                let mut signs = vec![1_i8; self.n + self.n_rows];
-                signs[self.n..].fill(-1);
-                // Dynamic regularisation would force the pivots' signs, hiding the inertia.
-                let settings = QDLDLSettings {
-                    Dsigns: Some(signs),
-                    regularize_enable: self.inertia.is_none(),
-                    ..QDLDLSettings::default()
-                };
-                match QDLDLFactorisation::new(&self.kkt, Some(settings)) {
-                    Ok(factor) => {
-                        self.factor = Some(factor);
-                        true
-                    }
-                    Err(_) => false,
-                }
-            }
-        }));
-        self.fresh = matches!(outcome, Ok(true))
-            && self
-                .factor
-                .as_ref()
-                .is_some_and(|f| f.D.iter().all(|v| v.is_finite()));
+        // Dynamic regularisation would force the pivots' signs, hiding the inertia.
+        self.fresh = pattern.refactor(&mut self.factor, self.inertia.is_none());
         match self.factor.as_ref() {
             Some(factor) if self.fresh => {
                 self.solves_per_factorization = crate::schur::solves_per_factorization(factor);
@@ -845,6 +778,123 @@ impl ActiveSetQp {
     }
 }
 
+/// The KKT matrix `[P, A'; A, diag]` over every row of `A`, with a fixed pattern: `P`'s
+/// upper triangle (with its diagonal) in the first `n` columns, then per row `r` the
+/// column `[a_r; diag_r]`. Values are written in place, so the symbolic analysis (AMD
+/// ordering, elimination tree) of QDLDL is done once per pattern.
+pub(crate) struct KktPattern {
+    /// The matrix (upper triangle), values as last written.
+    pub kkt: CscMatrix<f64>,
+    /// Position in `kkt.nzval` of each entry of `P.nzval`.
+    p_map: Vec<usize>,
+    /// Whether each entry of `P.nzval` is on the diagonal.
+    p_diag: Vec<bool>,
+    /// Position in `kkt.nzval` of each entry of `A.nzval`.
+    pub a_map: Vec<usize>,
+    /// Position in `kkt.nzval` of the diagonal entry of each row.
+    pub row_diag: Vec<usize>,
+    /// All positions of `kkt.nzval`, for QDLDL's value update.
+    all: Vec<usize>,
+}
+
+impl KktPattern {
+    /// The pattern for `P` (upper triangle, with its diagonal) and `A` (`rows` its row
+    /// index); all values zero.
+    pub(crate) fn new(p: &CscMatrix<f64>, a: &CscMatrix<f64>, rows: &RowIndex) -> Self {
+        let (n, n_rows) = (a.n, a.m);
+        let dim = n + n_rows;
+        let mut colptr = Vec::with_capacity(dim + 1);
+        let mut rowval = Vec::with_capacity(p.rowval.len() + a.rowval.len() + n_rows);
+        let mut p_map = vec![0; p.rowval.len()];
+        let mut p_diag = vec![false; p.rowval.len()];
+        colptr.push(0);
+        for col in 0..n {
+            for k in p.colptr[col]..p.colptr[col + 1] {
+                p_map[k] = rowval.len();
+                p_diag[k] = p.rowval[k] == col;
+                rowval.push(p.rowval[k]);
+            }
+            colptr.push(rowval.len());
+        }
+        let mut a_map = vec![0; a.rowval.len()];
+        let mut row_diag = vec![0; n_rows];
+        for (r, diag) in row_diag.iter_mut().enumerate() {
+            for &(col, k) in rows.row(r) {
+                a_map[k] = rowval.len();
+                rowval.push(col);
+            }
+            *diag = rowval.len();
+            rowval.push(n + r);
+            colptr.push(rowval.len());
+        }
+        let nnz = rowval.len();
+        Self {
+            kkt: CscMatrix::new(dim, dim, colptr, rowval, vec![0.0; nnz]),
+            p_map,
+            p_diag,
+            a_map,
+            row_diag,
+            all: (0..nnz).collect(),
+        }
+    }
+
+    /// Writes `scale P + diagonal I` into the `P` block.
+    pub(crate) fn write_p(&mut self, p: &CscMatrix<f64>, scale: f64, diagonal: f64) {
+        for (k, &v) in p.nzval.iter().enumerate() {
+            let v = scale * v;
+            self.kkt.nzval[self.p_map[k]] = if self.p_diag[k] { v + diagonal } else { v };
+        }
+    }
+
+    /// Whether each entry of `P.nzval` is on the diagonal.
+    pub(crate) fn p_diagonal(&self) -> &[bool] {
+        &self.p_diag
+    }
+
+    /// Factorises the current values into `factor`: a numeric refactorisation if it holds
+    /// one (same pattern), else a new factorisation with the signs `+` on the `P` block
+    /// and `-` on the rows, dynamically regularised to them if `regularize`. False (and
+    /// `factor` emptied) if the factorisation fails or has a non-finite pivot; a panic in
+    /// QDLDL counts as a failure.
+    pub(crate) fn refactor(
+        &self,
+        factor: &mut Option<QDLDLFactorisation<f64>>,
+        regularize: bool,
+    ) -> bool {
+        let outcome = catch_unwind(AssertUnwindSafe(|| match factor.as_mut() {
+            Some(f) => {
+                f.update_values(&self.all, &self.kkt.nzval);
+                f.refactor().is_ok()
+            }
+            None => {
+                let n = self.kkt.n - self.row_diag.len();
+                let mut signs = vec![1_i8; self.kkt.n];
+                signs[n..].fill(-1);
+                let settings = QDLDLSettings {
+                    Dsigns: Some(signs),
+                    regularize_enable: regularize,
+                    ..QDLDLSettings::default()
+                };
+                match QDLDLFactorisation::new(&self.kkt, Some(settings)) {
+                    Ok(f) => {
+                        *factor = Some(f);
+                        true
+                    }
+                    Err(_) => false,
+                }
+            }
+        }));
+        let ok = matches!(outcome, Ok(true))
+            && factor
+                .as_ref()
+                .is_some_and(|f| f.D.iter().all(|v| v.is_finite()));
+        if !ok {
+            *factor = None;
+        }
+        ok
+    }
+}
+
 /// The largest magnitude in `v`.
 fn max_abs(v: &[f64]) -> f64 {
     v.iter().fold(0.0_f64, |m, x| m.max(x.abs()))
@@ -908,16 +958,16 @@ fn kkt_residual(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use clarabel::solver::{
         DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
     };
 
     /// A deterministic generator of numbers in [-1, 1).
-    struct Lcg(u64);
+    pub(crate) struct Lcg(pub u64);
     impl Lcg {
-        fn next(&mut self) -> f64 {
+        pub(crate) fn next(&mut self) -> f64 {
             self.0 = self
                 .0
                 .wrapping_mul(6364136223846793005)
@@ -930,15 +980,15 @@ mod tests {
     /// rows and `n_ineq` inequality rows, feasible at a random point with half of the
     /// inequalities tight there.
     #[derive(Clone)]
-    struct RandomQp {
-        p: CscMatrix<f64>,
-        a: CscMatrix<f64>,
-        q: Vec<f64>,
-        b: Vec<f64>,
-        n_eq: usize,
+    pub(crate) struct RandomQp {
+        pub p: CscMatrix<f64>,
+        pub a: CscMatrix<f64>,
+        pub q: Vec<f64>,
+        pub b: Vec<f64>,
+        pub n_eq: usize,
     }
 
-    fn dense_csc(
+    pub(crate) fn dense_csc(
         rows: usize,
         cols: usize,
         value: impl Fn(usize, usize) -> Option<f64>,
@@ -956,7 +1006,7 @@ mod tests {
         CscMatrix::new(rows, cols, colptr, rowval, nzval)
     }
 
-    fn random_qp(seed: u64, n: usize, n_eq: usize, n_ineq: usize) -> RandomQp {
+    pub(crate) fn random_qp(seed: u64, n: usize, n_eq: usize, n_ineq: usize) -> RandomQp {
         let mut rng = Lcg(seed);
         let m: Vec<Vec<f64>> = (0..n)
             .map(|_| (0..n).map(|_| rng.next()).collect())
@@ -987,7 +1037,7 @@ mod tests {
     }
 
     /// Clarabel's solution `(d, z, s)`.
-    fn clarabel(qp: &RandomQp) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    pub(crate) fn clarabel(qp: &RandomQp) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
         let rows = qp.a.m;
         let cones = [
             SupportedConeT::ZeroConeT(qp.n_eq),
@@ -1040,7 +1090,7 @@ mod tests {
         )
     }
 
-    fn data_of(qp: &RandomQp) -> QpData<'_> {
+    pub(crate) fn data_of(qp: &RandomQp) -> QpData<'_> {
         QpData {
             p: &qp.p,
             a: &qp.a,
@@ -1050,7 +1100,7 @@ mod tests {
     }
 
     /// The QP's cost gradient `Pd + q`.
-    fn gradient(qp: &RandomQp, d: &[f64]) -> Vec<f64> {
+    pub(crate) fn gradient(qp: &RandomQp, d: &[f64]) -> Vec<f64> {
         let mut grad = qp.q.clone();
         for col in 0..qp.p.n {
             for k in qp.p.colptr[col]..qp.p.colptr[col + 1] {
@@ -1066,7 +1116,7 @@ mod tests {
 
     /// The largest violation of the QP's KKT conditions by `(d, z, s)`: stationarity
     /// `Pd + q + A'z = 0`, `Ad + s = b`, cone membership and complementarity.
-    fn kkt_violation(qp: &RandomQp, d: &[f64], z: &[f64], s: &[f64]) -> f64 {
+    pub(crate) fn kkt_violation(qp: &RandomQp, d: &[f64], z: &[f64], s: &[f64]) -> f64 {
         let mut stat = gradient(qp, d);
         let mut prim: Vec<f64> = s.iter().zip(&qp.b).map(|(s, b)| s - b).collect();
         for col in 0..qp.p.n {
@@ -1090,7 +1140,7 @@ mod tests {
         worst
     }
 
-    fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+    pub(crate) fn max_diff(a: &[f64], b: &[f64]) -> f64 {
         a.iter().zip(b).fold(0.0, |m, (x, y)| m.max((x - y).abs()))
     }
 
@@ -1232,7 +1282,7 @@ mod tests {
     /// slack per inequality row (`a d - t <= b`) and two per equality row
     /// (`a d + t_down - t_up = b`), rows `t >= 0` appended, and its row states derived by
     /// [`ActiveSetQp::predict_elastic`] from Clarabel's solution.
-    fn clarabel_elastic(qp: &RandomQp, nu: f64) -> (Vec<f64>, Vec<RowState>) {
+    pub(crate) fn clarabel_elastic(qp: &RandomQp, nu: f64) -> (Vec<f64>, Vec<RowState>) {
         let (n, rows) = (qp.a.n, qp.a.m);
         let mut slacks = Vec::new();
         for r in (0..rows).filter(|&r| relaxable(qp, r)) {
@@ -1295,14 +1345,14 @@ mod tests {
 
     /// Whether row `r` of the test QPs has slacks: all but every fourth inequality row
     /// (hard rows, like the variable bounds of the SQP).
-    fn relaxable(qp: &RandomQp, r: usize) -> bool {
+    pub(crate) fn relaxable(qp: &RandomQp, r: usize) -> bool {
         r < qp.n_eq || !r.is_multiple_of(4)
     }
 
     /// A random QP whose constraints are inconsistent: more equality rows than variables
     /// are too many to hold at once, so the elastic QP relaxes some of them. The hard rows
     /// keep the feasible point of [`random_qp`].
-    fn random_infeasible_qp(seed: u64) -> RandomQp {
+    pub(crate) fn random_infeasible_qp(seed: u64) -> RandomQp {
         let mut qp = random_qp(seed, 8, 10, 10);
         let mut rng = Lcg(seed + 7);
         for r in 0..qp.a.m {
@@ -1348,13 +1398,12 @@ mod tests {
         (solved.then_some((d, z)), active_set.schur_updates)
     }
 
-    /// The largest violation of the optimality conditions of
-    /// `min 1/2 d'Pd + q'd + nu (sum_ineq max(0, v_r) + sum_eq |v_r|)` over the relaxable
-    /// rows, `v = A d - b`, subject to the hard rows `v_r <= 0`, by `(d, z)`: stationarity
-    /// `Pd + q + A'z = 0`, `z` in `[0, nu]` (`[-nu, nu]` on equality rows; `z >= 0` and
-    /// `v <= 0` on hard rows), `z = +-nu` where a relaxable row is violated and `z = 0`
-    /// where an inequality holds strictly.
-    fn l1_violation(qp: &RandomQp, nu: f64, d: &[f64], z: &[f64]) -> f64 {
+    /// The stationarity residual `Pd + q + A'z` and the rows' values `A d - b`.
+    pub(crate) fn stationarity_and_rows(
+        qp: &RandomQp,
+        d: &[f64],
+        z: &[f64],
+    ) -> (Vec<f64>, Vec<f64>) {
         let mut stat = gradient(qp, d);
         let mut v: Vec<f64> = qp.b.iter().map(|b| -b).collect();
         for col in 0..qp.p.n {
@@ -1364,6 +1413,17 @@ mod tests {
                 v[row] += a * d[col];
             }
         }
+        (stat, v)
+    }
+
+    /// The largest violation of the optimality conditions of
+    /// `min 1/2 d'Pd + q'd + nu (sum_ineq max(0, v_r) + sum_eq |v_r|)` over the relaxable
+    /// rows, `v = A d - b`, subject to the hard rows `v_r <= 0`, by `(d, z)`: stationarity
+    /// `Pd + q + A'z = 0`, `z` in `[0, nu]` (`[-nu, nu]` on equality rows; `z >= 0` and
+    /// `v <= 0` on hard rows), `z = +-nu` where a relaxable row is violated and `z = 0`
+    /// where an inequality holds strictly.
+    pub(crate) fn l1_violation(qp: &RandomQp, nu: f64, d: &[f64], z: &[f64]) -> f64 {
+        let (stat, v) = stationarity_and_rows(qp, d, z);
         let mut worst = stat.iter().fold(0.0_f64, |m, s| m.max(s.abs()));
         for r in 0..qp.a.m {
             if !relaxable(qp, r) {

@@ -32,6 +32,7 @@ mod eval;
 mod filter;
 mod funnel;
 mod hessian;
+mod ipm;
 mod kkt;
 mod layout;
 mod line_search;
@@ -47,6 +48,8 @@ mod workspace;
 pub use error::SqpError;
 pub use kkt::KktResiduals;
 pub use result::{IterationInfo, SolveStats, SqpResult, Status, TimeBreakdown};
-pub use settings::{Convexification, Globalization, HessianMode, OptionValue, SqpSettings};
+pub use settings::{
+    Convexification, Globalization, HessianMode, OptionValue, QpColdSolver, SqpSettings,
+};
 pub use solver::{IterationCallback, SqpSolver};
 pub use warm::{ActiveSet, WarmStart};

@@ -14,8 +14,9 @@
 
 use crate::active_set::{ActiveSetQp, QpData, QpSolution};
 use crate::convexify::Regularization;
+use crate::ipm::{InteriorPointQp, IpmStatus, MAX_ITERATIONS};
 use crate::layout::Layout;
-use crate::settings::{Convexification, HessianMode, SqpSettings};
+use crate::settings::{Convexification, HessianMode, QpColdSolver, SqpSettings};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -84,6 +85,12 @@ pub(crate) struct QpSubproblem {
     elastic_active_set_changes: usize,
     qp_tol: f64,
     elastic: Option<ClarabelQp>,
+    /// The interior-point method for the cold solves, if chosen (else Clarabel alone).
+    ipm: Option<InteriorPointQp>,
+    /// Interior-point iterations of [`QpSubproblem::ipm`] summed over all solves.
+    ipm_iterations: usize,
+    /// Cold solves the interior-point method left to Clarabel.
+    ipm_fallbacks: usize,
     /// The last solution's step `d`.
     d: Vec<f64>,
     /// The last solution's duals of the constraint rows (unscaled).
@@ -105,6 +112,11 @@ pub(crate) struct QpSubproblem {
 pub(crate) struct QpCounts {
     /// Clarabel iterations summed over all solves.
     pub clarabel_iterations: usize,
+    /// Iterations of the own interior-point method summed over all solves.
+    pub ipm_iterations: usize,
+    /// Cold solves the own interior-point method left to Clarabel (not converged,
+    /// infeasible, or numerical trouble).
+    pub ipm_fallbacks: usize,
     /// All QP solves.
     pub solves: usize,
     /// QPs solved on the predicted active set, without Clarabel.
@@ -167,6 +179,8 @@ impl QpSubproblem {
         }
         let inertia_control = options.hessian == HessianMode::Exact
             && options.convexification == Convexification::KktInertia;
+        let ipm = (options.qp_cold_solver == QpColdSolver::Ipm)
+            .then(|| InteriorPointQp::new(&p, &a, layout.n_eq));
         let active_set = options.qp_warm_start.then(|| {
             let qp = ActiveSetQp::new(&p, &a, layout.n_eq, options.qp_schur_max_rows);
             if inertia_control {
@@ -196,6 +210,9 @@ impl QpSubproblem {
             relaxable,
             settings,
             elastic: None,
+            ipm,
+            ipm_iterations: 0,
+            ipm_fallbacks: 0,
             d: vec![0.0; n],
             z: vec![0.0; n_rows],
             s: vec![0.0; n_rows],
@@ -276,12 +293,17 @@ impl QpSubproblem {
         if let Some(active_set) = self.active_set.as_mut() {
             active_set.invalidate();
         }
+        if let Some(ipm) = self.ipm.as_mut() {
+            ipm.invalidate();
+        }
     }
 
     /// How the QPs were solved so far.
     pub(crate) fn counts(&self) -> QpCounts {
         let mut counts = QpCounts {
             clarabel_iterations: self.iterations,
+            ipm_iterations: self.ipm_iterations,
+            ipm_fallbacks: self.ipm_fallbacks,
             solves: self.solves,
             active_set_time: self.active_set_elapsed,
             ..QpCounts::default()
@@ -302,6 +324,8 @@ impl QpSubproblem {
         self.elapsed = Duration::ZERO;
         self.active_set_elapsed = Duration::ZERO;
         self.iterations = 0;
+        self.ipm_iterations = 0;
+        self.ipm_fallbacks = 0;
         self.solves = 0;
         if let Some(active_set) = self.active_set.as_mut() {
             active_set.forget();
@@ -336,6 +360,9 @@ impl QpSubproblem {
         let start = Instant::now();
         if let Some(outcome) = self.solve_warm_first(start, convexify, Self::solve_plain_warm) {
             return outcome;
+        }
+        if let Some(outcome) = self.solve_plain_ipm(clarabel_iterations) {
+            return self.finish(start, 0, outcome);
         }
         let Some(cap) = clarabel_iterations else {
             return self.solve_clarabel(start);
@@ -435,6 +462,9 @@ impl QpSubproblem {
         if let Some(outcome) = self.solve_warm_first(start, convexify, warm) {
             return outcome;
         }
+        if self.solve_elastic_ipm(nu) {
+            return self.finish(start, 0, QpOutcome::Solved);
+        }
         let (n, n_rows) = (self.n, self.n_rows);
         if self.elastic.is_none() {
             self.elastic = Some(self.build_elastic());
@@ -480,6 +510,59 @@ impl QpSubproblem {
             other => other,
         };
         self.finish(start, iters, outcome)
+    }
+
+    /// The plain QP's cold solve by the interior-point method, if chosen, within
+    /// `iterations` (`None`: its own limit): `Solved` (the solution predicts the next active
+    /// set), `Unfinished` at the cap (its last iterate as step and duals, as a capped
+    /// Clarabel solve), or `None` for Clarabel to take over.
+    fn solve_plain_ipm(&mut self, iterations: Option<usize>) -> Option<QpOutcome> {
+        let ipm = self.ipm.as_mut()?;
+        let (data, mut out) = warm_view(&self.plain, &mut self.d, &mut self.z, &mut self.s);
+        let limit = iterations.map_or(MAX_ITERATIONS, |cap| cap.min(MAX_ITERATIONS));
+        let status = ipm.solve(&data, None, self.qp_tol, limit);
+        self.ipm_iterations += ipm.iterations;
+        let capped = iterations.is_some_and(|cap| cap < MAX_ITERATIONS);
+        match status {
+            IpmStatus::Solved => {
+                ipm.solution(&mut out);
+                if let Some(active_set) = self.active_set.as_mut() {
+                    active_set.predict(&self.z, &self.s);
+                }
+                Some(QpOutcome::Solved)
+            }
+            IpmStatus::Unfinished if capped => {
+                ipm.solution(&mut out);
+                Some(QpOutcome::Unfinished)
+            }
+            _ => {
+                self.ipm_fallbacks += 1;
+                None
+            }
+        }
+    }
+
+    /// The elastic QP's cold solve by the interior-point method, if chosen; on success the
+    /// solution's row states predict the next elastic QP, and its active and relaxed rows
+    /// the next plain QP's active set. False leaves the QP to Clarabel.
+    fn solve_elastic_ipm(&mut self, nu: f64) -> bool {
+        let Some(ipm) = self.ipm.as_mut() else {
+            return false;
+        };
+        let (data, mut out) = warm_view(&self.plain, &mut self.d, &mut self.z, &mut self.s);
+        let elastic = Some((nu, self.relaxable.as_slice()));
+        let status = ipm.solve(&data, elastic, self.qp_tol, MAX_ITERATIONS);
+        self.ipm_iterations += ipm.iterations;
+        if status != IpmStatus::Solved {
+            self.ipm_fallbacks += 1;
+            return false;
+        }
+        ipm.solution(&mut out);
+        if let Some(active_set) = self.active_set.as_mut() {
+            active_set.predict_elastic(&self.z, &self.s, ipm.relaxations());
+            active_set.predict_from_elastic();
+        }
+        true
     }
 
     /// The plain QP's active-set solve on the predicted active set; on success the shift

@@ -87,6 +87,12 @@ pub struct SolveStats {
     /// the wrong inertia (`convexification = "kkt_inertia"` only), each followed by a
     /// factorisation.
     pub qp_inertia_corrections: usize,
+    /// Iterations of the own interior-point QP method
+    /// ([`QpColdSolver::Ipm`](crate::QpColdSolver::Ipm)), summed over all QP solves.
+    pub qp_ipm_iterations: usize,
+    /// Cold QP solves the own interior-point method left to Clarabel (not converged within
+    /// its limit, infeasible, or numerical trouble).
+    pub qp_ipm_fallbacks: usize,
     /// Of the QP time, the time in the active-set solves (failed attempts included).
     pub qp_active_set_time: Duration,
     /// Wall-time breakdown.

@@ -52,6 +52,20 @@ pub enum Convexification {
     KktInertia,
 }
 
+/// The solver of the QP subproblems that the active-set solve on the predicted active set
+/// does not finish (cold solves: the first QP, elastic and restoration QPs, QPs whose
+/// working-set corrections fail).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QpColdSolver {
+    /// The crate's own primal-dual interior-point method on the active-set KKT pattern
+    /// (one QDLDL factorisation of the condensed KKT matrix per iteration, the elastic
+    /// slacks eliminated), falling back to Clarabel when it does not converge or the QP is
+    /// infeasible. The default.
+    Ipm,
+    /// Clarabel alone.
+    Clarabel,
+}
+
 /// How a step of the QP direction is accepted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Globalization {
@@ -220,6 +234,9 @@ pub struct SqpSettings {
     /// QP's optimality conditions), falling back to Clarabel when the prediction and its
     /// corrections fail. Default true.
     pub qp_warm_start: bool,
+    /// Solver of the cold QP solves (`"ipm"` or `"clarabel"`), see [`QpColdSolver`].
+    /// Default [`QpColdSolver::Ipm`].
+    pub qp_cold_solver: QpColdSolver,
     /// Corrections of the predicted active set (primal-dual active-set rule: add violated
     /// rows, drop negative multipliers) tried on a plain QP before falling back to
     /// Clarabel. Its corrections usually converge (fewer rows change at each), so a
@@ -277,6 +294,7 @@ impl Default for SqpSettings {
             qp_tol: 1e-9,
             qp_max_iter: 200,
             qp_warm_start: true,
+            qp_cold_solver: QpColdSolver::Ipm,
             qp_active_set_changes: 40,
             qp_elastic_active_set_changes: 15,
             qp_schur_max_rows: 40,
@@ -295,6 +313,7 @@ mod allowed {
     pub const POSITIVE_COUNT: &str = "an integer >= 1";
     pub const BOOL: &str = "true or false";
     pub const HESSIAN: &str = "\"exact\" or \"bfgs\"";
+    pub const QP_COLD_SOLVER: &str = "\"ipm\" or \"clarabel\"";
     pub const GLOBALIZATION: &str = "\"funnel\", \"merit\", \"filter\" or \"trust_region\"";
     pub const CONVEXIFICATION: &str =
         "\"augmented\", \"inertia\", \"gershgorin\" or \"kkt_inertia\"";
@@ -334,6 +353,7 @@ impl SqpSettings {
         "qp_tol",
         "qp_max_iter",
         "qp_warm_start",
+        "qp_cold_solver",
         "qp_active_set_changes",
         "qp_elastic_active_set_changes",
         "qp_schur_max_rows",
@@ -533,6 +553,13 @@ impl SqpSettings {
             "qp_tol" => next.qp_tol = as_float(name, &value, allowed::POSITIVE)?,
             "qp_max_iter" => next.qp_max_iter = as_count(name, &value, allowed::POSITIVE_COUNT)?,
             "qp_warm_start" => next.qp_warm_start = as_bool(name, &value, allowed::BOOL)?,
+            "qp_cold_solver" => {
+                next.qp_cold_solver = match as_str(name, &value, allowed::QP_COLD_SOLVER)? {
+                    "ipm" => QpColdSolver::Ipm,
+                    "clarabel" => QpColdSolver::Clarabel,
+                    _ => return Err(invalid(name, &value, allowed::QP_COLD_SOLVER)),
+                }
+            }
             "qp_active_set_changes" => {
                 next.qp_active_set_changes = as_count(name, &value, allowed::COUNT)?
             }

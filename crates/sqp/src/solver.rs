@@ -1257,6 +1257,8 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                 qp_back_solves: counts.back_solves,
                 qp_schur_updates: counts.schur_updates,
                 qp_inertia_corrections: counts.inertia_corrections,
+                qp_ipm_iterations: counts.ipm_iterations,
+                qp_ipm_fallbacks: counts.ipm_fallbacks,
                 qp_active_set_time: counts.active_set_time,
                 time: TimeBreakdown {
                     evaluation,

@@ -113,5 +113,9 @@ fn time_breakdown_adds_up_and_counters_are_filled() {
     assert_eq!(t.total(), t.evaluation + t.qp + t.line_search + t.other);
     assert!(t.qp > std::time::Duration::ZERO);
     assert!(r.stats.qp_solves >= 1);
-    assert!(r.stats.qp_iterations >= r.stats.qp_solves);
+    // Every QP not solved on a predicted active set takes interior-point iterations
+    // (Clarabel's or the own method's).
+    let cold = r.stats.qp_solves - r.stats.qp_warm_solves;
+    assert!(cold >= 1);
+    assert!(r.stats.qp_iterations + r.stats.qp_ipm_iterations >= cold);
 }

@@ -133,7 +133,7 @@ fn hs71_bfgs() {
 }
 
 #[test]
-fn hs71_warm_started_qps_follow_the_same_path_as_clarabel_alone() {
+fn hs71_warm_started_qps_follow_the_same_path_as_interior_point_solves_alone() {
     let mut settings = SqpSettings::default();
     settings.set_option("qp_warm_start", false.into()).unwrap();
     let cold = SqpSolver::new(settings)
@@ -149,7 +149,8 @@ fn hs71_warm_started_qps_follow_the_same_path_as_clarabel_alone() {
         "{:?}",
         warm.stats
     );
-    assert!(warm.stats.qp_iterations < cold.stats.qp_iterations);
+    let interior = |r: &SqpResult| r.stats.qp_iterations + r.stats.qp_ipm_iterations;
+    assert!(interior(&warm) < interior(&cold));
     assert_eq!(warm.stats.iterations, cold.stats.iterations);
     for (a, b) in warm.y.iter().zip(&cold.y) {
         assert!((a - b).abs() <= 1e-7, "{:?} vs {:?}", warm.y, cold.y);

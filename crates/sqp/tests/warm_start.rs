@@ -59,6 +59,7 @@ fn duals_and_working_set_save_iterations_near_the_solution() {
         "{dual:?} {primal:?}"
     );
     assert_eq!(dual.stats.qp_iterations, 0, "{dual:?}");
+    assert_eq!(dual.stats.qp_ipm_iterations, 0, "{dual:?}");
 }
 
 #[test]
