@@ -99,6 +99,14 @@ const RESTORATION_PROXIMAL: f64 = 1e-2;
 /// down after a full step whose actual reduction of the violation reaches
 /// [`RESTORATION_AGREEMENT`] of the predicted one, up after a shortened step or a failed QP.
 const RESTORATION_PROXIMAL_FACTOR: f64 = 10.0;
+/// [`RESTORATION_PROXIMAL_FACTOR`] after accepted steps of a phase started by huge
+/// multipliers of a feasible QP. With 10, such phases on two_obstacles from the zero guess
+/// alternated a full step after each decrease of `zeta` with a step cut to 1/8 after it
+/// (the violation falling by 1-3 % per step, 23 steps in one phase); with 3, Clarabel
+/// solved 25 instead of 34 (trapezoidal) and 13 instead of 18 (Hermite-Simpson) of their
+/// restoration QPs, at 0.76 and 0.70 times the CPU time (N = 100). With 3 (or 2) in every
+/// phase, two_obstacles_bounds from the linear guess took 74-141 iterations instead of 14.
+const RESTORATION_DEGENERATE_PROXIMAL_FACTOR: f64 = 3.0;
 /// See [`RESTORATION_PROXIMAL_FACTOR`].
 const RESTORATION_AGREEMENT: f64 = 0.5;
 /// Bounds of `zeta`.
@@ -230,6 +238,8 @@ struct Restoration {
     zeta: f64,
     /// Weight of the objective's gradient in the restoration QPs.
     objective_weight: f64,
+    /// Factor of the changes of `zeta` after accepted steps.
+    zeta_factor: f64,
 }
 
 /// All state of one solve, allocated up front.
@@ -601,10 +611,16 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         } else {
             RESTORATION_PROXIMAL
         };
+        let zeta_factor = if objective_weight > 0.0 {
+            RESTORATION_DEGENERATE_PROXIMAL_FACTOR
+        } else {
+            RESTORATION_PROXIMAL_FACTOR
+        };
         self.restoration = Some(Restoration {
             theta_entry: self.theta,
             zeta,
             objective_weight,
+            zeta_factor,
         });
         self.stalled_iterations = 0;
         self.stall_theta = self.theta;
@@ -672,9 +688,9 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                 let agrees =
                     alpha == 1.0 && self.theta - self.theta_trial >= RESTORATION_AGREEMENT * pred_h;
                 phase.zeta = if agrees {
-                    (phase.zeta / RESTORATION_PROXIMAL_FACTOR).max(zeta_min)
+                    (phase.zeta / phase.zeta_factor).max(zeta_min)
                 } else if alpha < 1.0 {
-                    (phase.zeta * RESTORATION_PROXIMAL_FACTOR).min(zeta_max)
+                    (phase.zeta * phase.zeta_factor).min(zeta_max)
                 } else {
                     phase.zeta
                 };
