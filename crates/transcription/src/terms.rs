@@ -46,7 +46,8 @@ pub struct TermFunction {
 }
 
 impl TermFunction {
-    /// Checks the tapes' shapes against each other; `name` prefixes every error.
+    /// Checks the tapes' shapes against each other; `name` prefixes every error. The
+    /// function keeps the tapes optimised ([`Tape::optimised`]: the same values).
     pub fn new(
         name: &str,
         value: Tape,
@@ -103,9 +104,9 @@ impl TermFunction {
             n_out,
             jac_pattern: jacobian.written(1),
             hess_pattern,
-            value,
-            jacobian,
-            hessian,
+            value: value.optimised(),
+            jacobian: jacobian.optimised(),
+            hessian: hessian.optimised(),
         })
     }
 
