@@ -512,20 +512,7 @@ impl Tape {
         if count == 0 {
             return;
         }
-        assert_eq!(args.len(), self.inputs.len(), "eval_many: argument count");
-        assert_eq!(outs.len(), self.outputs.len(), "eval_many: output count");
-        for (i, (a, &n)) in args.iter().zip(&self.inputs).enumerate() {
-            assert!(
-                a.offset + (count - 1) * a.stride + n <= a.data.len(),
-                "eval_many: argument {i} is too short for {count} points"
-            );
-        }
-        for (j, (o, &n)) in outs.iter().zip(&self.outputs).enumerate() {
-            assert!(
-                count * n <= o.len(),
-                "eval_many: output {j} is too short for {count} points"
-            );
-        }
+        check_many(&self.inputs, &self.outputs, count, args, outs);
         LANE_REGISTERS.with_borrow_mut(|w| {
             if w.len() < self.registers * LANES {
                 w.resize(self.registers * LANES, 0.0);
@@ -555,6 +542,34 @@ impl Tape {
                 run_lanes(&self.code, regs, args, outs, &self.outputs, points);
             }
         });
+    }
+}
+
+/// The argument checks of an evaluation at `count` points (`eval_many`): one argument per
+/// entry of `inputs` and one output per entry of `outputs`, each long enough.
+///
+/// # Panics
+/// If a count differs or a slice is too short for `count > 0` points.
+fn check_many(
+    inputs: &[usize],
+    outputs: &[usize],
+    count: usize,
+    args: &[Strided<'_>],
+    outs: &[&mut [f64]],
+) {
+    assert_eq!(args.len(), inputs.len(), "eval_many: argument count");
+    assert_eq!(outs.len(), outputs.len(), "eval_many: output count");
+    for (i, (a, &n)) in args.iter().zip(inputs).enumerate() {
+        assert!(
+            a.offset + (count - 1) * a.stride + n <= a.data.len(),
+            "eval_many: argument {i} is too short for {count} points"
+        );
+    }
+    for (j, (o, &n)) in outs.iter().zip(outputs).enumerate() {
+        assert!(
+            count * n <= o.len(),
+            "eval_many: output {j} is too short for {count} points"
+        );
     }
 }
 

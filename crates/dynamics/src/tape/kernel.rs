@@ -9,7 +9,7 @@
 //! the interpreter's, bit for bit. It runs faster because the values live in machine
 //! registers and the stack instead of the interpreter's register file, with no dispatch.
 
-use super::{Instr, Strided, Tape};
+use super::{check_many, Instr, Strided, Tape};
 use std::cell::RefCell;
 use std::fmt::Write;
 
@@ -213,20 +213,7 @@ impl Compiled {
         if count == 0 {
             return;
         }
-        assert_eq!(args.len(), self.inputs.len(), "eval_many: argument count");
-        assert_eq!(outs.len(), self.outputs.len(), "eval_many: output count");
-        for (i, (a, &n)) in args.iter().zip(&self.inputs).enumerate() {
-            assert!(
-                a.offset + (count - 1) * a.stride + n <= a.data.len(),
-                "eval_many: argument {i} is too short for {count} points"
-            );
-        }
-        for (j, (o, &n)) in outs.iter().zip(&self.outputs).enumerate() {
-            assert!(
-                count * n <= o.len(),
-                "eval_many: output {j} is too short for {count} points"
-            );
-        }
+        check_many(&self.inputs, &self.outputs, count, args, outs);
         const L: usize = KERNEL_LANES;
         BUFFERS.with_borrow_mut(|(input, output)| {
             input.resize(self.inputs.iter().sum(), [0.0; L]);
