@@ -434,6 +434,23 @@ CYLINDERS_NEAR_THE_LINEAR_GUESS = [
     (2.5821225529473413, 2.4264102624641084),
 ]
 
+# The 17th change of the same scenario, solved at N = 100: with the degeneracy screen's
+# capped QP solves given to the own interior-point method, this solve ran into the time
+# limit after 500 iterations (its unfinished iterates' multipliers steered the restoration
+# elsewhere); with Clarabel's, as now, it takes 80-130.
+CYLINDER_AFTER_17_MOVES = (2.7724637382954187, 2.2271363135125153)
+
+
+def test_sqp_solves_the_quadrotor_at_n_100_after_17_cylinder_moves():
+    prob = rt.tasks.quadrotor().replace(obstacles=[(*CYLINDER_AFTER_17_MOVES, 1.0)])
+    kw = dict(scheme="hermite_simpson", nodes=100, init="linear")
+    sqp = rt.solve(prob, solver="sqp", options={"max_wall_time": 30.0}, **kw)
+    ipopt = rt.solve(prob, solver="ipopt", **kw)
+    assert sqp.success, sqp.status
+    assert ipopt.success, ipopt.status
+    assert sqp.objective == pytest.approx(ipopt.objective, rel=1e-6)
+    assert kkt_residual(sqp) <= 1e-5
+
 
 @pytest.mark.parametrize("cx, cy", CYLINDERS_NEAR_THE_LINEAR_GUESS)
 def test_sqp_solves_the_quadrotor_with_a_moved_cylinder_from_the_linear_guess(cx, cy):

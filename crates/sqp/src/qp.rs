@@ -361,8 +361,17 @@ impl QpSubproblem {
         if let Some(outcome) = self.solve_warm_first(start, convexify, Self::solve_plain_warm) {
             return outcome;
         }
-        if let Some(outcome) = self.solve_plain_ipm(clarabel_iterations) {
-            return self.finish(start, 0, outcome);
+        // A capped solve (the degeneracy screen at an infeasible iterate) stays with
+        // Clarabel: the caller reads the size of the multipliers of its unfinished iterate,
+        // and the interior-point method's iterate at the same cap is another point. Given
+        // to the method, the quadrotor at N = 100 after a cylinder move (`bench replan`'s
+        // 17th change, seed 0) ran into the time limit after 500 iterations where Clarabel's
+        // path took 125; `bench paper` was the same either way (sweep median 1.13 against
+        // 1.23 in two quiet runs, every run converged).
+        if clarabel_iterations.is_none() {
+            if let Some(outcome) = self.solve_plain_ipm() {
+                return self.finish(start, 0, outcome);
+            }
         }
         let Some(cap) = clarabel_iterations else {
             return self.solve_clarabel(start);
@@ -512,34 +521,22 @@ impl QpSubproblem {
         self.finish(start, iters, outcome)
     }
 
-    /// The plain QP's cold solve by the interior-point method, if chosen, within
-    /// `iterations` (`None`: its own limit): `Solved` (the solution predicts the next active
-    /// set), `Unfinished` at the cap (its last iterate as step and duals, as a capped
-    /// Clarabel solve), or `None` for Clarabel to take over.
-    fn solve_plain_ipm(&mut self, iterations: Option<usize>) -> Option<QpOutcome> {
+    /// The plain QP's cold solve by the interior-point method, if chosen: `Solved` (the
+    /// solution predicts the next active set), or `None` for Clarabel to take over.
+    fn solve_plain_ipm(&mut self) -> Option<QpOutcome> {
         let ipm = self.ipm.as_mut()?;
         let (data, mut out) = warm_view(&self.plain, &mut self.d, &mut self.z, &mut self.s);
-        let limit = iterations.map_or(MAX_ITERATIONS, |cap| cap.min(MAX_ITERATIONS));
-        let status = ipm.solve(&data, None, self.qp_tol, limit);
+        let status = ipm.solve(&data, None, self.qp_tol, MAX_ITERATIONS);
         self.ipm_iterations += ipm.iterations;
-        let capped = iterations.is_some_and(|cap| cap < MAX_ITERATIONS);
-        match status {
-            IpmStatus::Solved => {
-                ipm.solution(&mut out);
-                if let Some(active_set) = self.active_set.as_mut() {
-                    active_set.predict(&self.z, &self.s);
-                }
-                Some(QpOutcome::Solved)
-            }
-            IpmStatus::Unfinished if capped => {
-                ipm.solution(&mut out);
-                Some(QpOutcome::Unfinished)
-            }
-            _ => {
-                self.ipm_fallbacks += 1;
-                None
-            }
+        if status != IpmStatus::Solved {
+            self.ipm_fallbacks += 1;
+            return None;
         }
+        ipm.solution(&mut out);
+        if let Some(active_set) = self.active_set.as_mut() {
+            active_set.predict(&self.z, &self.s);
+        }
+        Some(QpOutcome::Solved)
     }
 
     /// The elastic QP's cold solve by the interior-point method, if chosen; on success the
