@@ -885,7 +885,9 @@ mod tests {
             generous.solve_within(Some(1000), &mut convex_as_given),
             QpOutcome::Solved
         );
-        assert!(max_diff(generous.step(), &d) < 1e-12);
+        // Capped solves are Clarabel's, the reference the own interior-point method's: the
+        // same solution to the QP tolerance.
+        assert!(max_diff(generous.step(), &d) < 1e-9);
     }
 
     fn max_diff(a: &[f64], b: &[f64]) -> f64 {
