@@ -861,38 +861,66 @@ impl KktPattern {
         factor: &mut Option<QDLDLFactorisation<f64>>,
         regularize: bool,
     ) -> bool {
-        let outcome = catch_unwind(AssertUnwindSafe(|| match factor.as_mut() {
-            Some(f) => {
-                f.update_values(&self.all, &self.kkt.nzval);
-                f.refactor().is_ok()
-            }
-            None => {
-                let n = self.kkt.n - self.row_diag.len();
-                let mut signs = vec![1_i8; self.kkt.n];
-                signs[n..].fill(-1);
-                let settings = QDLDLSettings {
-                    Dsigns: Some(signs),
-                    regularize_enable: regularize,
-                    ..QDLDLSettings::default()
-                };
-                match QDLDLFactorisation::new(&self.kkt, Some(settings)) {
-                    Ok(f) => {
-                        *factor = Some(f);
-                        true
-                    }
-                    Err(_) => false,
+        if factor.is_some() {
+            return refactor_guarded(factor, |f| f.update_values(&self.all, &self.kkt.nzval));
+        }
+        let outcome = catch_unwind(AssertUnwindSafe(|| {
+            let n = self.kkt.n - self.row_diag.len();
+            let mut signs = vec![1_i8; self.kkt.n];
+            signs[n..].fill(-1);
+            let settings = QDLDLSettings {
+                Dsigns: Some(signs),
+                regularize_enable: regularize,
+                ..QDLDLSettings::default()
+            };
+            match QDLDLFactorisation::new(&self.kkt, Some(settings)) {
+                Ok(f) => {
+                    *factor = Some(f);
+                    true
                 }
+                Err(_) => false,
             }
         }));
-        let ok = matches!(outcome, Ok(true))
-            && factor
-                .as_ref()
-                .is_some_and(|f| f.D.iter().all(|v| v.is_finite()));
-        if !ok {
-            *factor = None;
-        }
-        ok
+        settle(factor, matches!(outcome, Ok(true)))
     }
+
+    /// Refactorises `factor` (which holds this pattern's factorisation) after changing
+    /// only the row diagonal to `values`; as [`KktPattern::refactor`] otherwise.
+    pub(crate) fn refactor_rows(
+        &self,
+        factor: &mut Option<QDLDLFactorisation<f64>>,
+        values: &[f64],
+    ) -> bool {
+        refactor_guarded(factor, |f| f.update_values(&self.row_diag, values))
+    }
+}
+
+/// A numeric refactorisation of `factor` after `update` wrote new values into it; a
+/// missing factorisation, a failure, a non-finite pivot or a panic in QDLDL empties
+/// `factor` and gives false.
+fn refactor_guarded(
+    factor: &mut Option<QDLDLFactorisation<f64>>,
+    update: impl FnOnce(&mut QDLDLFactorisation<f64>),
+) -> bool {
+    let outcome = factor.as_mut().map(|f| {
+        catch_unwind(AssertUnwindSafe(|| {
+            update(f);
+            f.refactor().is_ok()
+        }))
+    });
+    settle(factor, matches!(outcome, Some(Ok(true))))
+}
+
+/// `ok` and a finite factorisation; otherwise `factor` is emptied.
+fn settle(factor: &mut Option<QDLDLFactorisation<f64>>, ok: bool) -> bool {
+    let ok = ok
+        && factor
+            .as_ref()
+            .is_some_and(|f| f.D.iter().all(|v| v.is_finite()));
+    if !ok {
+        *factor = None;
+    }
+    ok
 }
 
 /// The largest magnitude in `v`.

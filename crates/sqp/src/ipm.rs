@@ -113,6 +113,8 @@ pub(crate) struct InteriorPointQp {
     residual: Vec<f64>,
     /// Scratch of length `n`.
     work: Vec<f64>,
+    /// Scratch of length `n_rows`.
+    row_work: Vec<f64>,
     /// Iterations of the last solve.
     pub iterations: usize,
     /// Factorisations over all solves.
@@ -154,6 +156,7 @@ impl InteriorPointQp {
             x: vec![0.0; dim],
             residual: vec![0.0; dim],
             work: vec![0.0; n],
+            row_work: vec![0.0; n_rows],
             iterations: 0,
             factorizations: 0,
         }
@@ -329,8 +332,10 @@ impl InteriorPointQp {
         }
         self.d.copy_from_slice(&self.x[..n]);
         self.z.fill(0.0);
-        let mut residual = data.b.to_vec();
-        sub_a_times(data.a, &self.d, &mut residual);
+        // The rows' residuals `b - A d`, in `r_primal` until the first iteration's residuals.
+        let residual = &mut self.r_primal;
+        residual.copy_from_slice(data.b);
+        sub_a_times(data.a, &self.d, residual);
         let mut floor = 0.0_f64;
         for (r, &e) in residual.iter().enumerate() {
             let (slack, up, down) = (
@@ -434,23 +439,23 @@ impl InteriorPointQp {
     /// Clarabel's test of a primal infeasibility certificate on the current duals `y`
     /// (the bound multipliers on inequality rows): `b'y < -eps` and
     /// `|A'y| <= -eps b'y max(1, |y|)`.
-    fn certifies_infeasibility(&self, data: &QpData<'_>) -> bool {
-        let y: Vec<f64> = (0..self.n_rows)
-            .map(|r| {
-                if self.present[3 * r] {
-                    self.l[3 * r]
-                } else {
-                    self.z[r]
-                }
-            })
-            .collect();
-        let by: f64 = data.b.iter().zip(&y).map(|(b, y)| b * y).sum();
+    fn certifies_infeasibility(&mut self, data: &QpData<'_>) -> bool {
+        let y = &mut self.row_work;
+        for (r, y) in y.iter_mut().enumerate() {
+            *y = if self.present[3 * r] {
+                self.l[3 * r]
+            } else {
+                self.z[r]
+            };
+        }
+        let by: f64 = data.b.iter().zip(y.iter()).map(|(b, y)| b * y).sum();
         if by >= -INFEASIBILITY_TOL {
             return false;
         }
-        let mut aty = vec![0.0; self.n];
-        add_at_times(data.a, &y, &mut aty);
-        max_abs(&aty) / max_abs(&y).max(1.0) < -INFEASIBILITY_TOL * by
+        let aty = &mut self.work;
+        aty.fill(0.0);
+        add_at_times(data.a, y, aty);
+        max_abs(aty) / max_abs(y).max(1.0) < -INFEASIBILITY_TOL * by
     }
 
     /// Writes `-(D + reg)` on the row diagonal and refactorises.
@@ -466,16 +471,14 @@ impl InteriorPointQp {
             self.row_d[r] = sum;
             self.row_values[r] = -sum - STATIC_REG;
         }
-        let Some(factor) = self.factor.as_mut() else {
+        if self.factor.is_none() {
             return false;
-        };
-        factor.update_values(&self.pattern.row_diag, &self.row_values);
+        }
         self.factorizations += 1;
-        let ok = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| factor.refactor()))
-            .is_ok_and(|r| r.is_ok())
-            && factor.D.iter().all(|v| v.is_finite());
+        let ok = self
+            .pattern
+            .refactor_rows(&mut self.factor, &self.row_values);
         if !ok {
-            self.factor = None;
             self.loaded = false;
         }
         ok
