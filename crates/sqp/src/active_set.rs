@@ -1706,6 +1706,40 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_badly_scaled_row_leaves_through_the_schur_complement() {
+        // A working row scaled by 1e-4 (its multiplier 1e4 times as sensitive: the border
+        // column of its leaving is ~1e8 long) leaves while a row of unit scale joins. The
+        // bordered system is well posed, and the Schur update solves it as a fresh
+        // factorisation does.
+        let mut updates = 0;
+        for seed in 0..10 {
+            let mut qp = random_qp(900 + seed, 12, 3, 10);
+            let (small, joining) = (qp.n_eq, qp.n_eq + 1);
+            for col in 0..qp.a.n {
+                qp.a.nzval[qp.a.colptr[col] + small] *= 1e-4;
+            }
+            qp.b[small] *= 1e-4;
+            let data = data_of(&qp);
+            let base: Vec<bool> = (0..qp.a.m).map(|r| r <= small).collect();
+            let mut working = base.clone();
+            working[small] = false;
+            working[joining] = true;
+            let mut bordered = ActiveSetQp::new(&qp.p, &qp.a, qp.n_eq, 40);
+            kkt_solution(&mut bordered, &data, &base).expect("the factorised working set");
+            let x = kkt_solution(&mut bordered, &data, &working).expect("a Schur solve");
+            assert_eq!(bordered.factorizations, 1, "seed {seed}: refactorised");
+            updates += bordered.schur_updates;
+            let mut fresh = ActiveSetQp::new(&qp.p, &qp.a, qp.n_eq, 0);
+            let x0 = kkt_solution(&mut fresh, &data, &working).expect("a factorisation");
+            let violation = working_set_violation(&qp, &working, &x);
+            assert!(violation < 1e-10, "seed {seed}: {violation}");
+            let diff = max_diff(&x, &x0);
+            assert!(diff < 1e-9, "seed {seed}: differs by {diff}");
+        }
+        assert_eq!(updates, 10);
+    }
+
+    #[test]
     fn a_large_or_singular_border_refactorises() {
         let qp = random_qp(700, 12, 3, 10);
         let data = data_of(&qp);

@@ -32,10 +32,10 @@ use clarabel::algebra::CscMatrix;
 use clarabel::qdldl::QDLDLFactorisation;
 use nalgebra::{DMatrix, DVector};
 
-/// An LU pivot of `S` smaller than this, relative to the largest `|b| |K0^-1 b|` of the
-/// border columns `b` (a bound on the entries of `S`), marks `S` as singular: the
-/// working set's KKT matrix is then singular or nearly so (a joining row dependent on the
-/// working rows gives a pivot of the order of the static regularisation, 1e-10).
+/// An LU pivot of the scaled `S` (see [`SchurComplement::update`], entries at most 1)
+/// smaller than this marks `S` as singular: the working set's KKT matrix is then singular
+/// or nearly so (a joining row dependent on the working rows gives a pivot of the order of
+/// the static regularisation, 1e-10, relative to its column).
 const PIVOT_RATIO: f64 = 1e-8;
 
 /// The rows of `A` as lists of `(column, position in A.nzval)`, columns ascending.
@@ -100,6 +100,8 @@ pub(crate) struct SchurComplement {
     columns: Vec<Vec<f64>>,
     /// LU factors of `S`, if there are borders.
     lu: Option<nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>>,
+    /// The scale `D_i` of each border column in the factorised `D S D`.
+    column_scale: Vec<f64>,
     /// Back-solves with `K0` done (border columns and solves).
     pub back_solves: usize,
 }
@@ -180,15 +182,27 @@ impl SchurComplement {
         if k == 0 {
             return Bordering::Ready;
         }
-        let s = DMatrix::from_fn(k, k, |i, j| {
-            -border_dot(self.borders[i], base, &self.columns[j])
-        });
-        let scale = self
+        // S is factorised scaled, `D S D` with `D_i = 1 / sqrt(|b_i| |K0^-1 b_i|)`: its
+        // entries are then at most 1 in magnitude (Cauchy-Schwarz), so that the pivot test
+        // is relative to each column's own size. Unscaled, against the largest column, a
+        // leaving row (whose column, the multipliers' sensitivity to it, can be 1e8 long)
+        // made a well-posed joining row's pivot of 1e-2 look singular: on the ballbot's
+        // one_obstacle from the zero guess most refactorisations between Schur updates were
+        // these.
+        let column_scale: Vec<f64> = self
             .borders
             .iter()
             .zip(&self.columns)
-            .map(|(&border, column)| border_norm(border, base) * norm(column))
-            .fold(0.0_f64, f64::max);
+            .map(|(&border, column)| (border_norm(border, base) * norm(column)).sqrt().recip())
+            .collect();
+        if !column_scale.iter().all(|c| c.is_finite()) {
+            self.clear();
+            return Bordering::Singular;
+        }
+        let s = DMatrix::from_fn(k, k, |i, j| {
+            -border_dot(self.borders[i], base, &self.columns[j]) * column_scale[i] * column_scale[j]
+        });
+        // A congruence: the scaled S has the inertia of S.
         let negative = check_inertia.then(|| negative_eigenvalues(&s));
         let lu = s.lu();
         let smallest = lu
@@ -196,10 +210,11 @@ impl SchurComplement {
             .diagonal()
             .iter()
             .fold(f64::INFINITY, |m, v| m.min(v.abs()));
-        if !(scale.is_finite() && smallest > PIVOT_RATIO * scale) {
+        if !(smallest.is_finite() && smallest > PIVOT_RATIO) {
             self.clear();
             return Bordering::Singular;
         }
+        self.column_scale = column_scale;
         self.lu = Some(lu);
         let joining = self.borders.iter().filter(|b| b.joins).count();
         match negative {
@@ -236,7 +251,14 @@ impl SchurComplement {
         for (i, &border) in self.borders.iter().enumerate() {
             g[i] -= border_dot(border, base, res);
         }
+        // S w = g as (D S D) (D^-1 w) = D g.
+        for (g, &c) in g.iter_mut().zip(&self.column_scale) {
+            *g *= c;
+        }
         lu.solve_mut(&mut g);
+        for (g, &c) in g.iter_mut().zip(&self.column_scale) {
+            *g *= c;
+        }
         for (column, &w) in self.columns.iter().zip(g.iter()) {
             for (u, &c) in res.iter_mut().zip(column) {
                 *u -= w * c;
