@@ -39,6 +39,17 @@ fn first_attempt_changes(retried: bool) -> usize {
     }
 }
 
+/// Interior-point iterations within which the method's certificate of infeasibility of a
+/// capped plain QP (the degeneracy screen) is the verdict; a later one goes to Clarabel.
+/// The clearly infeasible QPs (the first from the zero guess, those that start the
+/// quadrotor's restoration phases, two_obstacles' second) showed it after 2 to 6
+/// iterations. On two_obstacles_bounds from the linear guess the method certified the
+/// first QP after 12 iterations (Clarabel: infeasible too) and a nearly degenerate one
+/// after 32, which Clarabel's capped solve finds feasible with huge multipliers (a
+/// restoration phase that keeps a weight on the objective): taking that certificate cost
+/// 16 instead of 14 SQP iterations there.
+const EARLY_CERTIFICATE_ITERATIONS: usize = 10;
+
 /// How a QP solve ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum QpOutcome {
@@ -361,17 +372,17 @@ impl QpSubproblem {
         if let Some(outcome) = self.solve_warm_first(start, convexify, Self::solve_plain_warm) {
             return outcome;
         }
-        // A capped solve (the degeneracy screen at an infeasible iterate) stays with
-        // Clarabel: the caller reads the size of the multipliers of its unfinished iterate,
-        // and the interior-point method's iterate at the same cap is another point. Given
-        // to the method, the quadrotor at N = 100 after a cylinder move (`bench replan`'s
-        // 17th change, seed 0) ran into the time limit after 500 iterations where Clarabel's
-        // path took 125; `bench paper` was the same either way (sweep median 1.13 against
-        // 1.23 in two quiet runs, every run converged).
-        if clarabel_iterations.is_none() {
-            if let Some(outcome) = self.solve_plain_ipm() {
-                return self.finish(start, 0, outcome);
-            }
+        // A capped solve (the degeneracy screen at an infeasible iterate) goes to the
+        // interior-point method first, whose solution or certificate of infeasibility is
+        // taken as it is (the caller then tests the solution's multipliers, or starts the
+        // restoration phase). A QP the method does not finish stays with Clarabel's capped
+        // solve: the caller reads the size of the multipliers of its unfinished iterate,
+        // and the method's iterate at the same cap is another point. Given to the method,
+        // the quadrotor at N = 100 after a cylinder move (`bench replan`'s 17th change,
+        // seed 0) ran into the time limit after 500 iterations where Clarabel's path took
+        // 125.
+        if let Some(outcome) = self.solve_plain_ipm(clarabel_iterations) {
+            return self.finish(start, 0, outcome);
         }
         let Some(cap) = clarabel_iterations else {
             return self.solve_clarabel(start);
@@ -466,12 +477,23 @@ impl QpSubproblem {
     /// states predict the next elastic QP, and its active and relaxed rows the next plain
     /// QP's active set. `convexify` as for [`QpSubproblem::solve_within`].
     pub(crate) fn solve_elastic(&mut self, nu: f64, convexify: &mut Convexify<'_>) -> QpOutcome {
+        self.solve_elastic_to(nu, self.qp_tol, convexify)
+    }
+
+    /// [`QpSubproblem::solve_elastic`] with the interior-point method's tolerance
+    /// `cold_tol` (at least the QP tolerance) instead of the QP tolerance.
+    pub(crate) fn solve_elastic_to(
+        &mut self,
+        nu: f64,
+        cold_tol: f64,
+        convexify: &mut Convexify<'_>,
+    ) -> QpOutcome {
         let start = Instant::now();
         let warm = |qp: &mut Self, changes| qp.solve_elastic_warm(nu, changes);
         if let Some(outcome) = self.solve_warm_first(start, convexify, warm) {
             return outcome;
         }
-        if self.solve_elastic_ipm(nu) {
+        if self.solve_elastic_ipm(nu, cold_tol.max(self.qp_tol)) {
             return self.finish(start, 0, QpOutcome::Solved);
         }
         let (n, n_rows) = (self.n, self.n_rows);
@@ -522,12 +544,22 @@ impl QpSubproblem {
     }
 
     /// The plain QP's cold solve by the interior-point method, if chosen: `Solved` (the
-    /// solution predicts the next active set), or `None` for Clarabel to take over.
-    fn solve_plain_ipm(&mut self) -> Option<QpOutcome> {
+    /// solution predicts the next active set), or `None` for Clarabel to take over. A solve
+    /// capped at `cap` iterations (the degeneracy screen) stops there too, and ends
+    /// `Infeasible` if the iterates show a certificate of infeasibility within
+    /// [`EARLY_CERTIFICATE_ITERATIONS`].
+    fn solve_plain_ipm(&mut self, cap: Option<usize>) -> Option<QpOutcome> {
         let ipm = self.ipm.as_mut()?;
         let (data, mut out) = warm_view(&self.plain, &mut self.d, &mut self.z, &mut self.s);
-        let status = ipm.solve(&data, None, self.qp_tol, MAX_ITERATIONS);
+        let max_iter = cap.map_or(MAX_ITERATIONS, |cap| cap.min(MAX_ITERATIONS));
+        let status = ipm.solve(&data, None, self.qp_tol, max_iter);
         self.ipm_iterations += ipm.iterations;
+        if cap.is_some()
+            && status == IpmStatus::Infeasible
+            && ipm.iterations <= EARLY_CERTIFICATE_ITERATIONS
+        {
+            return Some(QpOutcome::Infeasible);
+        }
         if status != IpmStatus::Solved {
             self.ipm_fallbacks += 1;
             return None;
@@ -539,16 +571,17 @@ impl QpSubproblem {
         Some(QpOutcome::Solved)
     }
 
-    /// The elastic QP's cold solve by the interior-point method, if chosen; on success the
-    /// solution's row states predict the next elastic QP, and its active and relaxed rows
-    /// the next plain QP's active set. False leaves the QP to Clarabel.
-    fn solve_elastic_ipm(&mut self, nu: f64) -> bool {
+    /// The elastic QP's cold solve by the interior-point method to the tolerance `tol`, if
+    /// chosen; on success the solution's row states predict the next elastic QP, and its
+    /// active and relaxed rows the next plain QP's active set. False leaves the QP to
+    /// Clarabel.
+    fn solve_elastic_ipm(&mut self, nu: f64, tol: f64) -> bool {
         let Some(ipm) = self.ipm.as_mut() else {
             return false;
         };
         let (data, mut out) = warm_view(&self.plain, &mut self.d, &mut self.z, &mut self.s);
         let elastic = Some((nu, self.relaxable.as_slice()));
-        let status = ipm.solve(&data, elastic, self.qp_tol, MAX_ITERATIONS);
+        let status = ipm.solve(&data, elastic, tol, MAX_ITERATIONS);
         self.ipm_iterations += ipm.iterations;
         if status != IpmStatus::Solved {
             self.ipm_fallbacks += 1;
@@ -814,8 +847,14 @@ mod tests {
     /// `min 1/2 d'diag(1, 2, 3)d + (1, -1, 0.5)'d` subject to `d0 + d1 + d2 = 1`,
     /// `d1 - d0 <= 0.5` and `-1 <= d <= 1`, at the linearisation point 0.
     fn small_qp() -> QpSubproblem {
+        small_qp_in_box(1.0)
+    }
+
+    /// [`small_qp`] with the box `-bound <= d <= bound` (infeasible below `bound = 1/3`).
+    fn small_qp_in_box(bound: f64) -> QpSubproblem {
         let inf = f64::INFINITY;
-        let layout = Layout::new(&[-1.0; 3], &[1.0; 3], &[1.0, -inf], &[1.0, 0.5], 3, 2).unwrap();
+        let layout =
+            Layout::new(&[-bound; 3], &[bound; 3], &[1.0, -inf], &[1.0, 0.5], 3, 2).unwrap();
         let (jac_rows, jac_cols) = (vec![0, 0, 0, 1, 1], vec![0, 1, 2, 0, 1]);
         let a = constraint_matrix(&layout, &jac_rows, &jac_cols);
         let mut qp = QpSubproblem::new(
@@ -885,9 +924,49 @@ mod tests {
             generous.solve_within(Some(1000), &mut convex_as_given),
             QpOutcome::Solved
         );
-        // Capped solves are Clarabel's, the reference the own interior-point method's: the
-        // same solution to the QP tolerance.
-        assert!(max_diff(generous.step(), &d) < 1e-9);
+        // A capped solve the interior-point method finishes is the method's.
+        assert!(max_diff(generous.step(), &d) < 1e-12);
+        assert_eq!(generous.counts().clarabel_iterations, 0);
+    }
+
+    #[test]
+    fn a_capped_solve_takes_the_interior_point_methods_early_certificate_of_infeasibility() {
+        // d0 + d1 + d2 = 1 cannot be met with |d| <= 0.1.
+        let mut capped = small_qp_in_box(0.1);
+        assert_eq!(
+            capped.solve_within(Some(40), &mut convex_as_given),
+            QpOutcome::Infeasible
+        );
+        let counts = capped.counts();
+        assert_eq!(counts.clarabel_iterations, 0);
+        assert!((1..=EARLY_CERTIFICATE_ITERATIONS).contains(&counts.ipm_iterations));
+        assert_eq!(counts.ipm_fallbacks, 0);
+
+        // An uncapped solve leaves the verdict to Clarabel.
+        let mut uncapped = small_qp_in_box(0.1);
+        assert_eq!(
+            uncapped.solve_within(None, &mut convex_as_given),
+            QpOutcome::Infeasible
+        );
+        let counts = uncapped.counts();
+        assert!(counts.clarabel_iterations > 0);
+        assert_eq!(counts.ipm_fallbacks, 1);
+
+        // Feasible (the box just wide enough to hold the reference solution): solved by the
+        // method within the cap, at the uncapped solution.
+        let mut reference = small_qp_in_box(0.75);
+        assert_eq!(
+            reference.solve_within(None, &mut convex_as_given),
+            QpOutcome::Solved
+        );
+        let mut feasible = small_qp_in_box(0.75);
+        assert_eq!(
+            feasible.solve_within(Some(40), &mut convex_as_given),
+            QpOutcome::Solved
+        );
+        assert_eq!(feasible.counts().clarabel_iterations, 0);
+        assert!(stationarity(&feasible) < 1e-8);
+        assert!(max_diff(feasible.step(), reference.step()) < 1e-12);
     }
 
     fn max_diff(a: &[f64], b: &[f64]) -> f64 {

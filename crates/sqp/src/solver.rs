@@ -119,6 +119,14 @@ const RESTORATION_PROXIMAL_RANGE: (f64, f64) = (1e-8, 1e4);
 /// solve takes 18 (trapezoidal) and 23 (Hermite-Simpson, was 28); 3e-2 took 16 and 16 but
 /// 24 instead of 19 on two_obstacles Hermite-Simpson; 1e-1 took 45 and 42.
 const RESTORATION_OBJECTIVE_WEIGHT: f64 = 1e-2;
+/// Tolerance of the interior-point solves of the restoration QPs (relative residuals and
+/// duality gap, as the QP tolerance; the larger of the two applies). The line search and
+/// the stationarity test below use the reduction that the returned step predicts, exact
+/// for the inexact step, so its last digits are not needed: the method's last iterations
+/// are spent on the duality gap alone (relative gap 1e-4 to 1e-10 in 2 to 4 iterations of
+/// 12 to 18). With 1e-6, 11 % fewer interior-point iterations on the cases from the zero
+/// guess and the same SQP iterations and minima; 1e-4 saved 16 %.
+const RESTORATION_QP_TOL: f64 = 1e-6;
 /// A restoration step whose linearised violation reduction is below this fraction of the
 /// violation means the iterate is a stationary point of the violation: infeasible if the
 /// constraints are violated by more than the tolerance.
@@ -727,7 +735,10 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                 *q = weight * g;
             }
             // The proximal Hessian is positive definite.
-            if self.qp.solve_elastic(1.0, &mut convex_as_given) != QpOutcome::Solved {
+            let outcome = self
+                .qp
+                .solve_elastic_to(1.0, RESTORATION_QP_TOL, &mut convex_as_given);
+            if outcome != QpOutcome::Solved {
                 return None;
             }
             self.d.copy_from_slice(self.qp.step());
