@@ -681,13 +681,16 @@ impl ActiveSetQp {
         let (d, z) = self.x.split_at(n);
         let primal_tol = row_slacks(data, d, out.s, tol);
         let dual_tol = tol * (1.0 + z.iter().fold(0.0_f64, |m, v| m.max(v.abs())));
+        let joining = self.most_violated_coupling_row(out.s, primal_tol, |r| !self.working[r]);
         let mut optimal = true;
         for r in n_eq..self.n_rows {
             if self.working[r] && z[r] < -dual_tol {
                 active[r] = false;
                 optimal = false;
             } else if !self.working[r] && out.s[r] < -primal_tol {
-                active[r] = true;
+                if self.rows.row(r).len() == 1 || -out.s[r] >= joining {
+                    active[r] = true;
+                }
                 optimal = false;
             }
         }
@@ -714,6 +717,30 @@ impl ActiveSetQp {
 }
 
 impl ActiveSetQp {
+    /// The largest violation `-s_r` beyond `primal_tol` of the inequality rows `outside`
+    /// the working set that couple variables (more than one entry; a bound row has one), or
+    /// infinity if none is violated. Of these rows only the most violated joins the
+    /// working set in a correction (of the plain or the elastic QP), while every violated
+    /// bound row joins: bounds decouple
+    /// (a joining bound fixes one variable), and the primal-dual rule adds them all at once
+    /// well, but coupling rows joining together overshoot. The obstacle's rows at
+    /// consecutive nodes all joined, every second one left with a negative multiplier, and
+    /// the set narrowed by a few rows per correction towards the one or two that bind
+    /// (one_obstacle from the zero guess: up to 39 corrections of a QP, 194 in 18 QPs at
+    /// N = 180; with this rule 69, and 30 % less CPU time per NLP solve).
+    fn most_violated_coupling_row(
+        &self,
+        s: &[f64],
+        primal_tol: f64,
+        outside: impl Fn(usize) -> bool,
+    ) -> f64 {
+        (self.n_eq..self.n_rows)
+            .filter(|&r| outside(r) && s[r] < -primal_tol && self.rows.row(r).len() > 1)
+            .map(|r| -s[r])
+            .reduce(f64::max)
+            .unwrap_or(f64::INFINITY)
+    }
+
     /// The elastic counterpart of [`ActiveSetQp::check`]: an active relaxable row's dual
     /// must lie in `[-nu, nu]` (`[0, nu]` for an inequality row), a relaxed row must be violated in its
     /// direction, an inactive row must hold. Violations update `states`: a dual beyond
@@ -731,6 +758,8 @@ impl ActiveSetQp {
         let (d, z) = self.x.split_at(n);
         let primal_tol = row_slacks(data, d, out.s, tol);
         let dual_tol = tol * (1.0 + nu);
+        let joining =
+            self.most_violated_coupling_row(out.s, primal_tol, |r| states[r] == RowState::Inactive);
         let mut optimal = true;
         for (r, state) in states.iter_mut().enumerate() {
             let (zr, sr, soft) = (z[r], out.s[r], relaxable[r]);
@@ -738,7 +767,14 @@ impl ActiveSetQp {
                 RowState::Active if soft && zr > nu + dual_tol => RowState::Above,
                 RowState::Active if soft && r < n_eq && zr < -nu - dual_tol => RowState::Below,
                 RowState::Active if r >= n_eq && zr < -dual_tol => RowState::Inactive,
-                RowState::Inactive if sr < -primal_tol => RowState::Active,
+                RowState::Inactive if sr < -primal_tol => {
+                    optimal = false;
+                    if self.rows.row(r).len() == 1 || -sr >= joining {
+                        RowState::Active
+                    } else {
+                        RowState::Inactive
+                    }
+                }
                 RowState::Above if sr > primal_tol => RowState::Active,
                 RowState::Below if sr < -primal_tol => RowState::Active,
                 other => other,
@@ -1703,6 +1739,61 @@ pub(crate) mod tests {
             elastic_updates >= 5,
             "only {elastic_updates} elastic Schur updates"
         );
+    }
+
+    /// A string of `n` heights `x` pulled to zero and smoothed by `w (x_(k+1) - x_k)^2`,
+    /// held above a bump by rows coupling neighbours: `(x_k + x_(k+1)) / 2 >= h_k`, as in
+    /// `A x + s = b` with `-(x_k + x_(k+1)) / 2 + s = -h_k`; and the bounds `x_k <= 2`.
+    fn string_over_a_bump(n: usize) -> RandomQp {
+        let w = 50.0;
+        let p = dense_csc(n, n, |r, c| match c.checked_sub(r) {
+            Some(0) => Some(1.0 + w * if r == 0 || r == n - 1 { 1.0 } else { 2.0 }),
+            Some(1) => Some(-w),
+            _ => None,
+        });
+        let m = n - 1;
+        let a = dense_csc(m + n, n, |r, c| {
+            if r < m {
+                (c == r || c == r + 1).then_some(-0.5)
+            } else {
+                (c == r - m).then_some(1.0)
+            }
+        });
+        let centre = m as f64 / 2.0;
+        let b = (0..m + n)
+            .map(|r| {
+                if r < m {
+                    let t = (r as f64 - centre) / (m as f64 / 6.0);
+                    -(1.0 - t * t).max(0.0)
+                } else {
+                    2.0
+                }
+            })
+            .collect();
+        RandomQp {
+            p,
+            a,
+            q: vec![0.0; n],
+            b,
+            n_eq: 0,
+        }
+    }
+
+    #[test]
+    fn a_string_pushed_by_a_bump_reaches_its_minimum_in_few_corrections() {
+        // From no active row, all the bump's rows are violated. The minimum (Clarabel's)
+        // holds 10 rows near the top; a correction adding every violated coupling row at
+        // once overshot, and the set then narrowed by a few rows per correction.
+        let qp = string_over_a_bump(60);
+        let (d0, _, _) = clarabel(&qp);
+        let none = vec![false; qp.a.m];
+        // Corrections are deterministic linear algebra (no threads, no timing): with every
+        // violated coupling row joining at once, this QP took 22 corrections, now 9. (One
+        // joining coupling row per correction needs at least as many corrections as such
+        // rows bind: at 100 nodes 22, where all at once took 7.)
+        let (d, z, s) = solve_from(&qp, &none, 12).expect("solved within 12 corrections");
+        assert!(kkt_violation(&qp, &d, &z, &s) < 1e-9);
+        assert!(max_diff(&d, &d0) < 1e-6, "{}", max_diff(&d, &d0));
     }
 
     #[test]
