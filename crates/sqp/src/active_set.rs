@@ -339,12 +339,20 @@ impl ActiveSetQp {
         }
     }
 
-    /// Predicts the active set of the next plain QP from an elastic solution: the rows it
-    /// holds or relaxes (a relaxed row is expected to bind once the linearisation is
-    /// feasible).
+    /// Predicts the active set of the next plain QP from an elastic solution: the equality
+    /// rows and the rows it holds. A relaxed inequality row is left out: the linearisation
+    /// could not hold it with the others, and with it the working set's equations tended to
+    /// have no solution. Predicting relaxed rows too (as before) cost one_obstacle from the
+    /// zero guess a warm QP and 18-21 interior-point iterations per solve at N = 180 and
+    /// 190 (0.94 and 0.90 of the CPU time with this rule; the other cases the same).
     pub(crate) fn predict_from_elastic(&mut self) {
         if let Some(states) = self.predicted_elastic.as_ref() {
-            self.predicted = Some(states.iter().map(|&s| s != RowState::Inactive).collect());
+            let n_eq = self.n_eq;
+            let rows = states.iter().enumerate();
+            self.predicted = Some(
+                rows.map(|(r, &s)| r < n_eq || s == RowState::Active)
+                    .collect(),
+            );
         }
     }
 
@@ -1794,6 +1802,17 @@ pub(crate) mod tests {
         let (d, z, s) = solve_from(&qp, &none, 12).expect("solved within 12 corrections");
         assert!(kkt_violation(&qp, &d, &z, &s) < 1e-9);
         assert!(max_diff(&d, &d0) < 1e-6, "{}", max_diff(&d, &d0));
+    }
+
+    #[test]
+    fn an_elastic_solution_predicts_its_held_rows_and_the_equalities() {
+        let qp = random_qp(950, 6, 2, 4);
+        let mut solver = ActiveSetQp::new(&qp.p, &qp.a, qp.n_eq, 40);
+        use RowState::{Above, Active, Below, Inactive};
+        solver.predicted_elastic = Some(vec![Below, Active, Inactive, Active, Above, Inactive]);
+        solver.predict_from_elastic();
+        let expected = [true, true, false, true, false, false];
+        assert_eq!(solver.predicted.as_deref(), Some(&expected[..]));
     }
 
     #[test]
