@@ -368,6 +368,26 @@ impl QpSubproblem {
         clarabel_iterations: Option<usize>,
         convexify: &mut Convexify<'_>,
     ) -> QpOutcome {
+        self.solve_plain(clarabel_iterations, false, convexify)
+    }
+
+    /// Solves the plain QP of a second-order correction, which the caller may do without:
+    /// as [`QpSubproblem::solve_within`] without a cap, except that a QP the interior-point
+    /// method (if it is the cold solver) does not solve ends [`QpOutcome::Failed`] instead
+    /// of going to Clarabel. On one_obstacle Hermite-Simpson N = 85 from the zero guess a
+    /// correction QP the method certified infeasible in 8 iterations ran Clarabel to its
+    /// 200-iteration limit: 0.27 s of a 0.46 s solve, for a correction not taken.
+    pub(crate) fn solve_optional(&mut self, convexify: &mut Convexify<'_>) -> QpOutcome {
+        self.solve_plain(None, true, convexify)
+    }
+
+    /// [`QpSubproblem::solve_within`], or [`QpSubproblem::solve_optional`] if `optional`.
+    fn solve_plain(
+        &mut self,
+        clarabel_iterations: Option<usize>,
+        optional: bool,
+        convexify: &mut Convexify<'_>,
+    ) -> QpOutcome {
         let start = Instant::now();
         if let Some(outcome) = self.solve_warm_first(start, convexify, Self::solve_plain_warm) {
             return outcome;
@@ -381,7 +401,7 @@ impl QpSubproblem {
         // the quadrotor at N = 100 after a cylinder move (`bench replan`'s 17th change,
         // seed 0) ran into the time limit after 500 iterations where Clarabel's path took
         // 125.
-        if let Some(outcome) = self.solve_plain_ipm(clarabel_iterations) {
+        if let Some(outcome) = self.solve_plain_ipm(clarabel_iterations, optional) {
             return self.finish(start, 0, outcome);
         }
         let Some(cap) = clarabel_iterations else {
@@ -547,8 +567,9 @@ impl QpSubproblem {
     /// solution predicts the next active set), or `None` for Clarabel to take over. A solve
     /// capped at `cap` iterations (the degeneracy screen) stops there too, and ends
     /// `Infeasible` if the iterates show a certificate of infeasibility within
-    /// [`EARLY_CERTIFICATE_ITERATIONS`].
-    fn solve_plain_ipm(&mut self, cap: Option<usize>) -> Option<QpOutcome> {
+    /// [`EARLY_CERTIFICATE_ITERATIONS`]. An `optional` QP the method does not solve ends
+    /// `Failed` (no fallback).
+    fn solve_plain_ipm(&mut self, cap: Option<usize>, optional: bool) -> Option<QpOutcome> {
         let ipm = self.ipm.as_mut()?;
         let (data, mut out) = warm_view(&self.plain, &mut self.d, &mut self.z, &mut self.s);
         let max_iter = cap.map_or(MAX_ITERATIONS, |cap| cap.min(MAX_ITERATIONS));
@@ -561,6 +582,9 @@ impl QpSubproblem {
             return Some(QpOutcome::Infeasible);
         }
         if status != IpmStatus::Solved {
+            if optional {
+                return Some(QpOutcome::Failed);
+            }
             self.ipm_fallbacks += 1;
             return None;
         }
@@ -967,6 +991,45 @@ mod tests {
         assert_eq!(feasible.counts().clarabel_iterations, 0);
         assert!(stationarity(&feasible) < 1e-8);
         assert!(max_diff(feasible.step(), reference.step()) < 1e-12);
+    }
+
+    #[test]
+    fn an_optional_solve_ends_failed_where_the_interior_point_method_does_not_solve() {
+        // Infeasible: no Clarabel solve follows the method's verdict.
+        let mut optional = small_qp_in_box(0.1);
+        assert_eq!(
+            optional.solve_optional(&mut convex_as_given),
+            QpOutcome::Failed
+        );
+        let counts = optional.counts();
+        assert_eq!(counts.clarabel_iterations, 0);
+        assert!(counts.ipm_iterations > 0);
+        assert_eq!(counts.ipm_fallbacks, 0);
+        assert_eq!(counts.solves, 1);
+
+        // Feasible: the method's solution, which the regular solve gives too.
+        let mut reference = small_qp();
+        assert_eq!(
+            reference.solve_within(None, &mut convex_as_given),
+            QpOutcome::Solved
+        );
+        let mut solved = small_qp();
+        assert_eq!(
+            solved.solve_optional(&mut convex_as_given),
+            QpOutcome::Solved
+        );
+        assert!(stationarity(&solved) < 1e-8);
+        assert!(max_diff(solved.step(), reference.step()) < 1e-12);
+        assert!(max_diff(solved.duals(), reference.duals()) < 1e-12);
+
+        // Without the method as cold solver the optional solve is Clarabel's, as before.
+        let mut clarabel = small_qp_in_box(0.1);
+        clarabel.ipm = None;
+        assert_eq!(
+            clarabel.solve_optional(&mut convex_as_given),
+            QpOutcome::Infeasible
+        );
+        assert!(clarabel.counts().clarabel_iterations > 0);
     }
 
     fn max_diff(a: &[f64], b: &[f64]) -> f64 {

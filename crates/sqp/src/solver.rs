@@ -1197,7 +1197,10 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             *c = gt - jd;
         }
         self.load_linearization(true);
-        if self.solve_qp(None) != QpOutcome::Solved {
+        let hessian = &mut self.hessian;
+        let convexify =
+            &mut |a: &[f64], b: &[f64], p: &mut [f64], q: &mut [f64]| hessian.convexify(a, b, p, q);
+        if self.qp.solve_optional(convexify) != QpOutcome::Solved {
             return false;
         }
         self.d_soc.copy_from_slice(self.qp.step());
