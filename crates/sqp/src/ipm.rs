@@ -72,6 +72,8 @@ pub(crate) enum IpmStatus {
     Infeasible,
     /// The iteration limit was reached; the last iterate is available.
     Unfinished,
+    /// The multipliers exceeded the solve's limit; the last iterate is available.
+    LargeMultipliers,
     /// Numerical trouble (a failed factorisation, a stalled step, a non-finite value).
     Failed,
 }
@@ -168,13 +170,15 @@ impl InteriorPointQp {
     }
 
     /// Solves the QP `data` (elastic with penalty `nu` on the rows marked in `relaxable`
-    /// if `elastic` is given) to the tolerance `tol` in at most `max_iter` iterations.
+    /// if `elastic` is given) to the tolerance `tol` in at most `max_iter` iterations,
+    /// stopping early once the row multipliers exceed `multiplier_limit` in magnitude.
     pub(crate) fn solve(
         &mut self,
         data: &QpData<'_>,
         elastic: Option<(f64, &[bool])>,
         tol: f64,
         max_iter: usize,
+        multiplier_limit: f64,
     ) -> IpmStatus {
         self.iterations = 0;
         let scale = elastic.map_or(1.0, |(nu, _)| 1.0 / nu);
@@ -206,6 +210,10 @@ impl InteriorPointQp {
             let gap_rel = gap / cost_primal.abs().min(cost_dual.abs()).max(1.0);
             if primal < tol && dual < tol && (gap < tol || gap_rel < tol) {
                 status = IpmStatus::Solved;
+                break;
+            }
+            if z_norm > multiplier_limit {
+                status = IpmStatus::LargeMultipliers;
                 break;
             }
             if elastic.is_none() && self.certifies_infeasibility(data) {
@@ -635,7 +643,13 @@ mod tests {
         let (n, rows) = (qp.a.n, qp.a.m);
         let mut ipm = InteriorPointQp::new(&qp.p, &qp.a, qp.n_eq);
         let soft: Vec<bool> = (0..rows).map(|r| relaxable(qp, r)).collect();
-        let status = ipm.solve(&data_of(qp), nu.map(|nu| (nu, soft.as_slice())), 1e-10, 100);
+        let status = ipm.solve(
+            &data_of(qp),
+            nu.map(|nu| (nu, soft.as_slice())),
+            1e-10,
+            100,
+            f64::INFINITY,
+        );
         let (mut d, mut z, mut s) = (vec![0.0; n], vec![0.0; rows], vec![0.0; rows]);
         ipm.solution(&mut QpSolution {
             d: &mut d,

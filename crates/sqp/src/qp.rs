@@ -39,16 +39,16 @@ fn first_attempt_changes(retried: bool) -> usize {
     }
 }
 
-/// Interior-point iterations within which the method's certificate of infeasibility of a
-/// capped plain QP (the degeneracy screen) is the verdict; a later one goes to Clarabel.
-/// The clearly infeasible QPs (the first from the zero guess, those that start the
-/// quadrotor's restoration phases, two_obstacles' second) showed it after 2 to 6
-/// iterations. On two_obstacles_bounds from the linear guess the method certified the
-/// first QP after 12 iterations (Clarabel: infeasible too) and a nearly degenerate one
-/// after 32, which Clarabel's capped solve finds feasible with huge multipliers (a
-/// restoration phase that keeps a weight on the objective): taking that certificate cost
-/// 16 instead of 14 SQP iterations there.
-const EARLY_CERTIFICATE_ITERATIONS: usize = 10;
+/// Multipliers at which the method stops a capped plain QP (the degeneracy screen) and
+/// returns its iterate as [`QpOutcome::Unfinished`]: 100 times the size at which the
+/// screen's caller starts the restoration phase (1e4). On two_obstacles_bounds from the
+/// linear guess the nearly degenerate QP's multipliers passed 1e6 at iteration 5 while its
+/// residual had barely moved, and the method went on to a certificate of infeasibility
+/// after 32 iterations (trapezoidal) or to the cap of 40 (Hermite-Simpson), after which
+/// Clarabel's capped solve ran 40 iterations to find multipliers above 1e8. The
+/// infeasible QPs' multipliers stayed below 3e5 up to their certificates (2 to 12
+/// iterations), and the regular ones' below 3e4.
+const SCREEN_MULTIPLIER_STOP: f64 = 1e6;
 
 /// How a QP solve ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -395,9 +395,10 @@ impl QpSubproblem {
         // A capped solve (the degeneracy screen at an infeasible iterate) goes to the
         // interior-point method first, whose solution or certificate of infeasibility is
         // taken as it is (the caller then tests the solution's multipliers, or starts the
-        // restoration phase). A QP the method does not finish stays with Clarabel's capped
-        // solve: the caller reads the size of the multipliers of its unfinished iterate,
-        // and the method's iterate at the same cap is another point. Given to the method,
+        // restoration phase), and so is its iterate once the multipliers are huge. A QP
+        // the method does not finish otherwise stays with Clarabel's capped solve: the
+        // caller reads the size of the multipliers of its unfinished iterate, and the
+        // method's iterate at the same cap is another point. Given to the method,
         // the quadrotor at N = 100 after a cylinder move (`bench replan`'s 17th change,
         // seed 0) ran into the time limit after 500 iterations where Clarabel's path took
         // 125.
@@ -565,28 +566,29 @@ impl QpSubproblem {
 
     /// The plain QP's cold solve by the interior-point method, if chosen: `Solved` (the
     /// solution predicts the next active set), or `None` for Clarabel to take over. A solve
-    /// capped at `cap` iterations (the degeneracy screen) stops there too, and ends
-    /// `Infeasible` if the iterates show a certificate of infeasibility within
-    /// [`EARLY_CERTIFICATE_ITERATIONS`]. An `optional` QP the method does not solve ends
-    /// `Failed` (no fallback).
+    /// capped at `cap` iterations (the degeneracy screen) stops there too; it ends
+    /// `Infeasible` on a certificate of infeasibility, and `Unfinished` with the iterate as
+    /// step and duals once its multipliers exceed [`SCREEN_MULTIPLIER_STOP`]. An `optional`
+    /// QP the method does not solve ends `Failed` (no fallback).
     fn solve_plain_ipm(&mut self, cap: Option<usize>, optional: bool) -> Option<QpOutcome> {
         let ipm = self.ipm.as_mut()?;
         let (data, mut out) = warm_view(&self.plain, &mut self.d, &mut self.z, &mut self.s);
         let max_iter = cap.map_or(MAX_ITERATIONS, |cap| cap.min(MAX_ITERATIONS));
-        let status = ipm.solve(&data, None, self.qp_tol, max_iter);
+        let limit = cap.map_or(f64::INFINITY, |_| SCREEN_MULTIPLIER_STOP);
+        let status = ipm.solve(&data, None, self.qp_tol, max_iter, limit);
         self.ipm_iterations += ipm.iterations;
-        if cap.is_some()
-            && status == IpmStatus::Infeasible
-            && ipm.iterations <= EARLY_CERTIFICATE_ITERATIONS
-        {
-            return Some(QpOutcome::Infeasible);
-        }
-        if status != IpmStatus::Solved {
-            if optional {
-                return Some(QpOutcome::Failed);
+        match status {
+            IpmStatus::Solved => {}
+            IpmStatus::Infeasible if cap.is_some() => return Some(QpOutcome::Infeasible),
+            IpmStatus::LargeMultipliers => {
+                ipm.solution(&mut out);
+                return Some(QpOutcome::Unfinished);
             }
-            self.ipm_fallbacks += 1;
-            return None;
+            _ if optional => return Some(QpOutcome::Failed),
+            _ => {
+                self.ipm_fallbacks += 1;
+                return None;
+            }
         }
         ipm.solution(&mut out);
         if let Some(active_set) = self.active_set.as_mut() {
@@ -605,7 +607,7 @@ impl QpSubproblem {
         };
         let (data, mut out) = warm_view(&self.plain, &mut self.d, &mut self.z, &mut self.s);
         let elastic = Some((nu, self.relaxable.as_slice()));
-        let status = ipm.solve(&data, elastic, tol, MAX_ITERATIONS);
+        let status = ipm.solve(&data, elastic, tol, MAX_ITERATIONS, f64::INFINITY);
         self.ipm_iterations += ipm.iterations;
         if status != IpmStatus::Solved {
             self.ipm_fallbacks += 1;
@@ -876,6 +878,11 @@ mod tests {
 
     /// [`small_qp`] with the box `-bound <= d <= bound` (infeasible below `bound = 1/3`).
     fn small_qp_in_box(bound: f64) -> QpSubproblem {
+        small_qp_scaled(bound, 1.0)
+    }
+
+    /// [`small_qp_in_box`] with the equality row's coefficients `coef` instead of 1.
+    fn small_qp_scaled(bound: f64, coef: f64) -> QpSubproblem {
         let inf = f64::INFINITY;
         let layout =
             Layout::new(&[-bound; 3], &[bound; 3], &[1.0, -inf], &[1.0, 0.5], 3, 2).unwrap();
@@ -888,7 +895,7 @@ mod tests {
             a,
             &SqpSettings::default(),
         );
-        qp.set_jacobian(&[1.0, 1.0, 1.0, -1.0, 1.0]);
+        qp.set_jacobian(&[coef, coef, coef, -1.0, 1.0]);
         qp.p_values_mut().copy_from_slice(&[1.0, 2.0, 3.0]);
         layout.fill_rhs(&[0.0, 0.0], &[0.0; 3], qp.b_mut());
         qp.linear_parts().2.copy_from_slice(&[1.0, -1.0, 0.5]);
@@ -954,7 +961,41 @@ mod tests {
     }
 
     #[test]
-    fn a_capped_solve_takes_the_interior_point_methods_early_certificate_of_infeasibility() {
+    fn a_capped_solve_stops_at_huge_multipliers_with_the_interior_point_methods_iterate() {
+        // 1e-4 (d0 + d1 + d2) = 1: feasible, but the row's multiplier is about -3e7.
+        let mut reference = small_qp_scaled(1e5, 1e-4);
+        assert_eq!(
+            reference.solve_within(None, &mut convex_as_given),
+            QpOutcome::Solved
+        );
+        let largest = |v: &[f64]| v.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+        assert!(stationarity(&reference) < 1e-9 * largest(reference.duals()));
+        assert!(largest(reference.duals()) > 1e7);
+
+        let mut capped = small_qp_scaled(1e5, 1e-4);
+        assert_eq!(
+            capped.solve_within(Some(40), &mut convex_as_given),
+            QpOutcome::Unfinished
+        );
+        let counts = capped.counts();
+        assert_eq!(counts.clarabel_iterations, 0);
+        assert!(counts.ipm_iterations < reference.counts().ipm_iterations);
+        assert!(largest(capped.duals()) > SCREEN_MULTIPLIER_STOP);
+        // The cold solve finishes it at the solution.
+        assert_eq!(capped.solve_cold(), QpOutcome::Solved);
+        let scale = largest(reference.step());
+        assert!(max_diff(capped.step(), reference.step()) < 1e-6 * scale);
+
+        // A regular capped QP is not stopped.
+        let mut regular = small_qp_in_box(0.75);
+        assert_eq!(
+            regular.solve_within(Some(40), &mut convex_as_given),
+            QpOutcome::Solved
+        );
+    }
+
+    #[test]
+    fn a_capped_solve_takes_the_interior_point_methods_certificate_of_infeasibility() {
         // d0 + d1 + d2 = 1 cannot be met with |d| <= 0.1.
         let mut capped = small_qp_in_box(0.1);
         assert_eq!(
@@ -963,7 +1004,7 @@ mod tests {
         );
         let counts = capped.counts();
         assert_eq!(counts.clarabel_iterations, 0);
-        assert!((1..=EARLY_CERTIFICATE_ITERATIONS).contains(&counts.ipm_iterations));
+        assert!((1..=40).contains(&counts.ipm_iterations));
         assert_eq!(counts.ipm_fallbacks, 0);
 
         // An uncapped solve leaves the verdict to Clarabel.
