@@ -395,6 +395,24 @@ def test_sqp_solves_the_quadrotor_from_zero_to_a_reference_optimum():
     assert sol.stats["dual_infeasibility"] <= 1e-6
 
 
+def test_sqp_solves_the_quadrotor_from_zero_past_a_stationary_point_of_the_violation():
+    """From zero the quadrotor's path passes near points where the restoration QP predicts
+    almost no reduction of the violation. When restoration phases ended as soon as the
+    violation had halved (with an inconsistent linearisation), trapezoidal N = 85 ended as
+    `infeasible` after 7 iterations at J 35.6; a phase that goes on until its linearisation
+    is consistent (or for two further steps) reaches the minimum."""
+    kw = dict(scheme="trapezoidal", nodes=85, init="zero")
+    sqp = rt.solve(rt.tasks.quadrotor(), solver="sqp", **kw)
+    ipopt = rt.solve(rt.tasks.quadrotor(), solver="ipopt", **kw)
+    assert sqp.success, sqp.status
+    assert ipopt.success, ipopt.status
+    # The two sides of the cylinder have minima within 1e-5 of each other (relative).
+    assert sqp.objective == pytest.approx(ipopt.objective, rel=1e-4)
+    assert sqp.stats["primal_infeasibility"] <= 1e-6
+    assert sqp.stats["dual_infeasibility"] <= 1e-6
+    assert kkt_residual(sqp) <= 1e-5
+
+
 def test_bench_sqp_rows_and_table():
     cases = [Case("ballbot", "goto", "trapezoidal", 30, "linear")]
     rows = compare(cases, repeats=1)

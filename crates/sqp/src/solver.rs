@@ -7,7 +7,8 @@
 //! - Funnel (default): the funnel test decides (see `funnel.rs`). An infeasible QP, one with
 //!   huge multipliers at an infeasible point, or a failed line search starts the
 //!   restoration phase: l1 Gauss-Newton steps (proximal elastic QPs) with a
-//!   Levenberg-Marquardt weight, until the violation has halved; a stationary point of the
+//!   Levenberg-Marquardt weight, until the violation has halved and the linearisation is
+//!   nearly consistent (or two steps more have passed); a stationary point of the
 //!   violation ends the solve as infeasible. A phase started by huge multipliers of a
 //!   feasible QP keeps a small weight on the objective's gradient in its QPs.
 //! - Filter: the filter test decides (see `filter.rs`), down to the filter's smallest
@@ -74,6 +75,18 @@ const QP_NOISE: f64 = 10.0;
 /// more on two_obstacles_bounds, and without the multiplier limit only 0.1 solved
 /// one_obstacle from zero at large N.
 const RESTORATION_REDUCTION: f64 = 0.5;
+/// Once the violation is down to [`RESTORATION_REDUCTION`] of its value at the start, the
+/// phase ends only after a step whose QP predicted at least this fraction of the violation
+/// away (the linearisation then nearly consistent, so the next regular QP is not infeasible
+/// again), or after [`RESTORATION_INCONSISTENT_STEPS`] steps that did not. On the quadrotor
+/// from zero the phases ended at 62-86 % predicted, each next QP was infeasible and started
+/// another phase (three in all); waiting for 90 % without a limit left two_obstacles from zero
+/// in the restoration at a violation of about 1 until the iteration limit.
+const RESTORATION_CONSISTENT: f64 = 0.9;
+/// See [`RESTORATION_CONSISTENT`]: steps taken at a halved violation with an inconsistent
+/// linearisation before the phase ends anyway. 1 cost the quadrotor at trapezoidal N = 50
+/// a Clarabel fallback and 1.8 times the CPU time; 2 solved every measured case.
+const RESTORATION_INCONSISTENT_STEPS: usize = 2;
 /// At an infeasible iterate, a regular QP whose multipliers exceed this in magnitude
 /// starts (or continues) the restoration phase: its linearisation is nearly degenerate.
 const RESTORATION_MULTIPLIER_LIMIT: f64 = 1e4;
@@ -248,6 +261,9 @@ struct Restoration {
     objective_weight: f64,
     /// Factor of the changes of `zeta` after accepted steps.
     zeta_factor: f64,
+    /// Steps taken at a halved violation whose QPs predicted less than
+    /// [`RESTORATION_CONSISTENT`] of the violation away.
+    inconsistent_steps: usize,
 }
 
 /// All state of one solve, allocated up front.
@@ -629,6 +645,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             zeta,
             objective_weight,
             zeta_factor,
+            inconsistent_steps: 0,
         });
         self.stalled_iterations = 0;
         self.stall_theta = self.theta;
@@ -643,8 +660,9 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
     /// reduction of the violation is replaced by the step with `w = 0` (the objective must
     /// not stop the restoration; the stationarity test below sees only pure feasibility
     /// steps). Ends the phase once `theta` has fallen to [`RESTORATION_REDUCTION`] of its
-    /// value at the start; reports an infeasible problem at a stationary point of the
-    /// violation.
+    /// value at the start and the step's linearisation was consistent (see
+    /// [`RESTORATION_CONSISTENT`]); reports an infeasible problem at a stationary point of
+    /// the violation.
     fn restoration_iteration(&mut self) -> Result<(), Status> {
         self.qp.set_jacobian(&self.jac_vals);
         let Some(mut phase) = self.restoration else {
@@ -702,11 +720,15 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
                 } else {
                     phase.zeta
                 };
+                let consistent = pred_h >= RESTORATION_CONSISTENT * self.theta
+                    || phase.inconsistent_steps >= RESTORATION_INCONSISTENT_STEPS;
+                let halved = self.theta_trial <= RESTORATION_REDUCTION * phase.theta_entry;
+                if halved && !consistent {
+                    phase.inconsistent_steps += 1;
+                }
                 self.restoration = Some(phase);
                 self.accept(alpha, false)?;
-                if self.theta <= RESTORATION_REDUCTION * phase.theta_entry
-                    && self.restoration_may_end()
-                {
+                if halved && consistent && self.restoration_may_end() {
                     self.leave_restoration();
                     return Ok(());
                 }
