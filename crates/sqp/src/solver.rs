@@ -79,7 +79,7 @@ const RESTORATION_REDUCTION: f64 = 0.5;
 /// phase ends only after a step whose QP predicted at least this fraction of the violation
 /// away (the linearisation then nearly consistent, so the next regular QP is not infeasible
 /// again), or after [`RESTORATION_INCONSISTENT_STEPS`] steps that did not. On the quadrotor
-/// from zero the phases ended at 62-86 % predicted, each next QP was infeasible and started
+/// from zero the phases ended at 60-88 % predicted, each next QP was infeasible and started
 /// another phase (three in all); waiting for 90 % without a limit left two_obstacles from zero
 /// in the restoration at a violation of about 1 until the iteration limit.
 const RESTORATION_CONSISTENT: f64 = 0.9;
