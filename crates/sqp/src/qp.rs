@@ -498,21 +498,25 @@ impl QpSubproblem {
     /// states predict the next elastic QP, and its active and relaxed rows the next plain
     /// QP's active set. `convexify` as for [`QpSubproblem::solve_within`].
     pub(crate) fn solve_elastic(&mut self, nu: f64, convexify: &mut Convexify<'_>) -> QpOutcome {
-        self.solve_elastic_to(nu, self.qp_tol, convexify)
+        self.solve_elastic_to(nu, self.qp_tol, true, convexify)
     }
 
     /// [`QpSubproblem::solve_elastic`] with the interior-point method's tolerance
-    /// `cold_tol` (at least the QP tolerance) instead of the QP tolerance.
+    /// `cold_tol` (at least the QP tolerance) instead of the QP tolerance, and without the
+    /// active-set attempts unless `warm_first`.
     pub(crate) fn solve_elastic_to(
         &mut self,
         nu: f64,
         cold_tol: f64,
+        warm_first: bool,
         convexify: &mut Convexify<'_>,
     ) -> QpOutcome {
         let start = Instant::now();
         let warm = |qp: &mut Self, changes| qp.solve_elastic_warm(nu, changes);
-        if let Some(outcome) = self.solve_warm_first(start, convexify, warm) {
-            return outcome;
+        if warm_first {
+            if let Some(outcome) = self.solve_warm_first(start, convexify, warm) {
+                return outcome;
+            }
         }
         if self.solve_elastic_ipm(nu, cold_tol.max(self.qp_tol)) {
             return self.finish(start, 0, QpOutcome::Solved);

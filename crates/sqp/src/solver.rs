@@ -264,6 +264,8 @@ struct Restoration {
     /// Steps taken at a halved violation whose QPs predicted less than
     /// [`RESTORATION_CONSISTENT`] of the violation away.
     inconsistent_steps: usize,
+    /// Whether the last restoration QP given an active-set attempt was not solved by it.
+    warm_failed: bool,
 }
 
 /// All state of one solve, allocated up front.
@@ -646,6 +648,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             objective_weight,
             zeta_factor,
             inconsistent_steps: 0,
+            warm_failed: false,
         });
         self.stalled_iterations = 0;
         self.stall_theta = self.theta;
@@ -678,7 +681,21 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             p.fill(0.0);
             self.hessian.add_diagonal(p, phase.zeta);
             self.layout.fill_rhs(&self.g, &self.y, self.qp.b_mut());
-            let Some(pred_h) = self.restoration_step(phase.objective_weight) else {
+            // In a phase started by an infeasible QP, once a restoration QP's active-set
+            // attempt has failed, the phase's later QPs go straight to the interior-point
+            // method: their linearisations change too much from step to step for the last
+            // solution's active set (on the quadrotor from zero at Hermite-Simpson N = 75, 9
+            // of 11 attempts failed, after up to 13 ms of factorisations each). Phases
+            // started by huge multipliers keep the attempts: on two_obstacles from zero they
+            // succeed now and then after failures, and skipping them there too cost up to
+            // 1.5 times the CPU time.
+            let warm_first = !(phase.warm_failed && phase.objective_weight == 0.0);
+            let warm_solves = self.qp.counts().warm_solves;
+            let step = self.restoration_step(phase.objective_weight, warm_first);
+            if warm_first {
+                phase.warm_failed = self.qp.counts().warm_solves == warm_solves;
+            }
+            let Some(pred_h) = step else {
                 continue;
             };
             if pred_h <= RESTORATION_STATIONARY * self.theta {
@@ -750,16 +767,16 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
     /// predicts a reduction of the violation below [`RESTORATION_NEAR_STATIONARY`]. Leaves
     /// the step in `d` and `J d` in `jd`; the predicted reduction of the violation, `None` if
     /// a QP failed.
-    fn restoration_step(&mut self, mut weight: f64) -> Option<f64> {
+    fn restoration_step(&mut self, mut weight: f64, warm_first: bool) -> Option<f64> {
         loop {
             let q = self.qp.linear_parts().2;
             for (q, &g) in q.iter_mut().zip(&self.grad) {
                 *q = weight * g;
             }
             // The proximal Hessian is positive definite.
-            let outcome = self
-                .qp
-                .solve_elastic_to(1.0, RESTORATION_QP_TOL, &mut convex_as_given);
+            let outcome =
+                self.qp
+                    .solve_elastic_to(1.0, RESTORATION_QP_TOL, warm_first, &mut convex_as_given);
             if outcome != QpOutcome::Solved {
                 return None;
             }
