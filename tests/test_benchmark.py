@@ -11,6 +11,7 @@ import pytest
 import rusttraj as rt
 from rusttraj import cli
 from rusttraj.benchmark import SpecError, Store, load_spec, presets, run_study
+from rusttraj.benchmark.findings import ipopt_faster
 from rusttraj.benchmark.spec import parse_spec
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -92,6 +93,23 @@ def test_quick_preset_records_paper_quantities(quick_dir):
     assert sum(slalom["timings"].values()) == pytest.approx(slalom["solve_time"], rel=0.05)
     assert any(r["mse"] is not None for r in sweep)
     assert all(r["init_source"] for r in incremental if r["success"])
+
+
+def test_speed_finding_counts_the_wins_of_both_solvers(quick_dir):
+    store = Store.open(quick_dir)
+    try:
+        finding = ipopt_faster(store)
+        sweep = store.runs("nodes_sweep")
+    finally:
+        store.close()
+    times = {(r["scheme"], r["nodes"], r["solver"]): r["solve_time"] for r in sweep if r["success"]}
+    both = [(s, n) for (s, n, solver) in times if solver == "ipopt" and (s, n, "sqp") in times]
+    sqp_wins = sum(times[(s, n, "sqp")] < times[(s, n, "ipopt")] for s, n in both)
+    m = re.search(r"IPOPT faster in (\d+) of (\d+) .*?, the SQP in (\d+)", finding.evidence)
+    assert m, finding.evidence
+    assert (int(m[1]), int(m[2]), int(m[3])) == (len(both) - sqp_wins, len(both), sqp_wins)
+    for scheme in {s for s, _ in both}:
+        assert f"{scheme} " in finding.evidence.split("by scheme")[1]
 
 
 def test_rerun_solves_nothing(quick_dir, capsys):

@@ -105,10 +105,17 @@ def ipopt_faster(store: Store) -> Finding:
     which = ", ".join(
         f"{scheme} N = {min(v)}-{max(v)} ({len(v)} N)" for scheme, v in sorted(by_scheme.items())
     )
+    ratios_by_scheme: dict[str, list[float]] = {}
+    for (a, _), ratio in zip(pairs, ratios, strict=True):
+        ratios_by_scheme.setdefault(a["scheme"], []).append(ratio)
+    per_scheme = ", ".join(
+        f"{scheme} {statistics.median(v):.2f}" for scheme, v in sorted(ratios_by_scheme.items())
+    )
     evidence = (
-        f"IPOPT faster in {faster} of {len(pairs)} sweep configurations where both converged "
-        f"({which}); time ratio SQP/IPOPT median {statistics.median(ratios):.2f} (range "
-        f"{min(ratios):.2f}-{max(ratios):.2f})"
+        f"IPOPT faster in {faster} of {len(pairs)} sweep configurations where both converged, "
+        f"the SQP in {len(pairs) - faster} ({which}); time ratio SQP/IPOPT median "
+        f"{statistics.median(ratios):.2f} (range {min(ratios):.2f}-{max(ratios):.2f}; by scheme "
+        f"{per_scheme})"
     )
     share = faster / len(pairs)
     if share < 0.8:
