@@ -103,6 +103,16 @@ def _pair(task, scheme, init):
     return sqp, ipopt
 
 
+def _solved_by_both(prob, sqp_options=None, **kw):
+    """The SQP's and IPOPT's solutions of `prob` (keywords as for `rt.solve`), both
+    asserted successful."""
+    sqp = rt.solve(prob, solver="sqp", options=sqp_options, **kw)
+    ipopt = rt.solve(prob, solver="ipopt", **kw)
+    assert sqp.success, sqp.status
+    assert ipopt.success, ipopt.status
+    return sqp, ipopt
+
+
 @pytest.mark.parametrize(
     "task, scheme, init",
     [
@@ -401,11 +411,7 @@ def test_sqp_solves_the_quadrotor_from_zero_past_a_stationary_point_of_the_viola
     violation had halved (with an inconsistent linearisation), trapezoidal N = 85 ended as
     `infeasible` after 7 iterations at J 35.6; a phase that goes on until its linearisation
     is consistent (or for two further steps) reaches the minimum."""
-    kw = dict(scheme="trapezoidal", nodes=85, init="zero")
-    sqp = rt.solve(rt.tasks.quadrotor(), solver="sqp", **kw)
-    ipopt = rt.solve(rt.tasks.quadrotor(), solver="ipopt", **kw)
-    assert sqp.success, sqp.status
-    assert ipopt.success, ipopt.status
+    sqp, ipopt = _solved_by_both(rt.tasks.quadrotor(), scheme="trapezoidal", nodes=85, init="zero")
     # The two sides of the cylinder have minima within 1e-5 of each other (relative).
     assert sqp.objective == pytest.approx(ipopt.objective, rel=1e-4)
     assert sqp.stats["primal_infeasibility"] <= 1e-6
@@ -452,20 +458,19 @@ CYLINDERS_NEAR_THE_LINEAR_GUESS = [
     (2.5821225529473413, 2.4264102624641084),
 ]
 
-# The 17th change of the same scenario, solved at N = 100: with the degeneracy screen's
-# capped QP solves given to the own interior-point method, this solve ran into the time
-# limit after 500 iterations (its unfinished iterates' multipliers steered the restoration
-# elsewhere); with Clarabel's, as now, it takes 80-130.
+# The 17th change of the same scenario, solved at N = 100: when the degeneracy screen took
+# the own interior-point method's iterate at the cap (40 iterations) as its unfinished
+# solve, this solve ran into the time limit after 500 iterations (that iterate's
+# multipliers steered the restoration elsewhere). A screened QP the method neither solves
+# nor certifies infeasible nor stops at huge multipliers within the cap still goes to
+# Clarabel's capped solve.
 CYLINDER_AFTER_17_MOVES = (2.7724637382954187, 2.2271363135125153)
 
 
 def test_sqp_solves_the_quadrotor_at_n_100_after_17_cylinder_moves():
     prob = rt.tasks.quadrotor().replace(obstacles=[(*CYLINDER_AFTER_17_MOVES, 1.0)])
     kw = dict(scheme="hermite_simpson", nodes=100, init="linear")
-    sqp = rt.solve(prob, solver="sqp", options={"max_wall_time": 30.0}, **kw)
-    ipopt = rt.solve(prob, solver="ipopt", **kw)
-    assert sqp.success, sqp.status
-    assert ipopt.success, ipopt.status
+    sqp, ipopt = _solved_by_both(prob, {"max_wall_time": 30.0}, **kw)
     assert sqp.objective == pytest.approx(ipopt.objective, rel=1e-6)
     assert kkt_residual(sqp) <= 1e-5
 
@@ -479,10 +484,7 @@ def test_sqp_solves_the_quadrotor_with_a_moved_cylinder_from_the_linear_guess(cx
     on the same side of the cylinder."""
     prob = rt.tasks.quadrotor().replace(obstacles=[(cx, cy, 1.0)])
     kw = dict(scheme="hermite_simpson", nodes=25, init="linear")
-    sqp = rt.solve(prob, solver="sqp", options={"max_wall_time": 30.0}, **kw)
-    ipopt = rt.solve(prob, solver="ipopt", **kw)
-    assert sqp.success, sqp.status
-    assert ipopt.success, ipopt.status
+    sqp, ipopt = _solved_by_both(prob, {"max_wall_time": 30.0}, **kw)
     assert sqp.objective == pytest.approx(ipopt.objective, rel=1e-5)
     assert np.sign(np.mean(sqp.x[:, 0] - sqp.x[:, 1])) == np.sign(
         np.mean(ipopt.x[:, 0] - ipopt.x[:, 1])

@@ -32,7 +32,7 @@ use crate::kkt::{residuals, KktPoint, KktResiduals};
 use crate::layout::Layout;
 use crate::line_search::Backtracking;
 use crate::merit::{linearized_violation, slope, violation, Penalty};
-use crate::qp::{constraint_matrix, convex_as_given, QpOutcome, QpSubproblem};
+use crate::qp::{constraint_matrix, convex_as_given, Convexify, QpOutcome, QpSubproblem};
 use crate::result::{IterationInfo, SolveStats, SqpResult, Status, TimeBreakdown};
 use crate::settings::{Globalization, SqpSettings};
 use crate::warm::{ActiveSet, WarmStart};
@@ -843,7 +843,8 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         // and Clarabel's iterate after a few dozen iterations shows them already.
         let screen = self.settings.globalization.has_restoration()
             && self.layout.max_violation(&self.g) > self.settings.tol;
-        let outcome = match self.solve_qp(screen.then_some(DEGENERACY_SCREEN_ITERATIONS)) {
+        let cap = screen.then_some(DEGENERACY_SCREEN_ITERATIONS);
+        let outcome = match self.solve_qp(|qp, convexify| qp.solve_within(cap, convexify)) {
             QpOutcome::Unfinished => {
                 self.load_qp_multipliers();
                 if max_abs(&self.lambda_qp) > RESTORATION_MULTIPLIER_LIMIT {
@@ -1220,13 +1221,17 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
         self.hessian.increase(a, p)
     }
 
-    /// Solves the loaded QP (see [`QpSubproblem::solve_within`]), whose `P` is convexified
-    /// before an interior-point solve if it is not yet (see [`HessianModel::convexify`]).
-    fn solve_qp(&mut self, clarabel_iterations: Option<usize>) -> QpOutcome {
+    /// Solves the loaded QP by `solve` ([`QpSubproblem::solve_within`] or
+    /// [`QpSubproblem::solve_optional`]), whose `P` is convexified before an interior-point
+    /// solve if it is not yet (see [`HessianModel::convexify`]).
+    fn solve_qp(
+        &mut self,
+        solve: impl FnOnce(&mut QpSubproblem, &mut Convexify<'_>) -> QpOutcome,
+    ) -> QpOutcome {
         let hessian = &mut self.hessian;
         let convexify =
             &mut |a: &[f64], b: &[f64], p: &mut [f64], q: &mut [f64]| hessian.convexify(a, b, p, q);
-        self.qp.solve_within(clarabel_iterations, convexify)
+        solve(&mut self.qp, convexify)
     }
 
     /// Solves the second-order correction QP into `d_soc` (the trial buffers must hold the
@@ -1236,10 +1241,7 @@ impl<'a, N: Nlp + ?Sized> Run<'a, N> {
             *c = gt - jd;
         }
         self.load_linearization(true);
-        let hessian = &mut self.hessian;
-        let convexify =
-            &mut |a: &[f64], b: &[f64], p: &mut [f64], q: &mut [f64]| hessian.convexify(a, b, p, q);
-        if self.qp.solve_optional(convexify) != QpOutcome::Solved {
+        if self.solve_qp(QpSubproblem::solve_optional) != QpOutcome::Solved {
             return false;
         }
         self.d_soc.copy_from_slice(self.qp.step());
